@@ -4,7 +4,9 @@
 //   dreamchunk collect --task T ...        record expert demonstrations
 #include <algorithm>
 #include <atomic>
+#include <chrono>
 #include <cstdio>
+#include <ctime>
 #include <iostream>
 #include <map>
 #include <mutex>
@@ -124,7 +126,11 @@ int main(int argc, char** argv) {
     c.horizon = horizon;
     c.stochasticity = st;
     const TaskSpec spec = make_task(task_name)->spec();
+    const std::clock_t cpu0 = std::clock();
+    const auto wall0 = std::chrono::steady_clock::now();
     const std::vector<EpisodeResult> results = run_all(task_name, c, episodes, jobs, seed, task_name + " " + policy);
+    const double cpu_s = static_cast<double>(std::clock() - cpu0) / CLOCKS_PER_SEC;
+    const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
     int successes = 0;
     double steps = 0;
     std::map<std::string, int> failures;
@@ -134,6 +140,11 @@ int main(int argc, char** argv) {
       if (!r.success) ++failures[r.failure];
     }
     const Interval ci = wilson95(successes, episodes);
+    // Speed on stderr, never in the JSON (same seed, same bytes): control ticks of the
+    // episodes (an open-loop run also simulates its plans, which this does not count)
+    // per second of process CPU time, i.e. per core.
+    std::fprintf(stderr, "speed: %.0f control ticks in %.2f s CPU (%.2f s wall, %d jobs) = %.0f simulated ticks per second per core (%.1fx real time)\n",
+                 steps, cpu_s, wall_s, jobs, cpu_s > 0 ? steps / cpu_s : 0.0, cpu_s > 0 ? steps / cpu_s / spec.control_hz : 0.0);
     if (!plot_dir.empty()) {
       std::unique_ptr<SimTask> task = make_task(task_name);
       std::unique_ptr<Expert> expert = make_expert(task_name);

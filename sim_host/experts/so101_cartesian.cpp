@@ -13,6 +13,21 @@ double wrap_period(double angle, double period) {
   return y - period / 2;
 }
 
+So101CartesianServo::So101CartesianServo(MjModelPtr model) : kin_(model) {
+  const int j = joint_id(model.get(), "wrist_roll");
+  if (j >= 0 && model->jnt_limited[j]) {
+    constexpr double kMargin = 0.1;  // rad short of the stop
+    roll_min_ = model->jnt_range[2 * j] + kMargin;
+    roll_max_ = model->jnt_range[2 * j + 1] - kMargin;
+  }
+}
+
+void So101CartesianServo::keep_roll_in_range(double period) {
+  while (roll_ > roll_max_ && roll_ - period >= roll_min_) roll_ -= period;
+  while (roll_ < roll_min_ && roll_ + period <= roll_max_) roll_ += period;
+  roll_ = std::fmin(roll_max_, std::fmax(roll_min_, roll_));
+}
+
 void So101CartesianServo::reset() {
   started_ = false;
   have_solution_ = false;
@@ -48,11 +63,13 @@ double So101CartesianServo::roll_slope(const double* q, double period) {
 void So101CartesianServo::align_closing(const double* q, double yaw, double period, double gain) {
   const double slope = roll_slope(q, period);
   if (std::fabs(slope) > 0.3) roll_ += gain * wrap_period(yaw - closing_yaw(q), period) / slope;
+  keep_roll_in_range(period);
 }
 
 void So101CartesianServo::turn_held(const double* q, double held_yaw, double period, double gain) {
   const double slope = roll_slope(q, period);
   if (std::fabs(slope) > 0.3) roll_ -= gain * wrap_period(held_yaw, period) / slope;
+  keep_roll_in_range(period);
 }
 
 void So101CartesianServo::command(const double* q, const double* goal, double max_step, double jaw, float* action) {

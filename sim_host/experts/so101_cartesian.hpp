@@ -15,7 +15,7 @@ double wrap_period(double angle, double period);
 
 class So101CartesianServo {
  public:
-  explicit So101CartesianServo(MjModelPtr model) : kin_(std::move(model)) {}
+  explicit So101CartesianServo(MjModelPtr model);
 
   void reset();
   // First call of a tick: forward kinematics of the observed joints q[6] into ee[3].
@@ -38,12 +38,17 @@ class So101CartesianServo {
  private:
   // d(closing yaw)/d(roll) at q, about +-1 with the tool vertical.
   double roll_slope(const double* q, double period);
+  // The roll target moved by whole symmetry periods back inside the joint's range: a
+  // square turned by 90 deg is the same square, and a target past the limit would only
+  // wind up the integrator against the stop.
+  void keep_roll_in_range(double period);
 
   So101Kinematics kin_;
   bool started_ = false;
   bool have_solution_ = false;
   double target_[3] = {};
   double roll_ = 0.0;
+  double roll_min_ = -1e9, roll_max_ = 1e9;  // wrist_roll joint range less a margin
   double bias_[4] = {};
   double solution_[6] = {};
 };

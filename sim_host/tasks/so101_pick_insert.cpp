@@ -4,9 +4,12 @@
 // Observation (13): 6 joint angles (rad, from the servo encoders); block x, y, z (m)
 // and yaw modulo 90 deg (rad, in [-pi/4, pi/4)); hole x, y, z of its opening (m).
 // Action (6): absolute joint position targets (rad) at 30 Hz.
-// Perturbation: the fixture is shoved once, at a random time (a bump on the table).
+// Perturbation: the fixture is shoved once, at a random time just before the block goes
+// in (a bump on the table).
 // Success: the block is in the hole (its bottom more than 15 mm below the opening and
-// its centre within the hole) and the gripper has let go of it (jaw opened).
+// its centre within the hole) and the gripper has let go of it (jaw opened). Failures:
+// block_lost (off the table), block_toppled (lying on a side: neither the expert nor a
+// learned policy has the skill to stand it up again).
 #include <cmath>
 #include <limits>
 #include <memory>
@@ -30,6 +33,10 @@ double kHome[4] = {0.0, 0.0, 0.0, 0.0};  // set once from the kinematics (see Pi
 double yaw_of_quat(const double* q) {  // rotation about world z of a body's frame
   return std::atan2(2.0 * (q[0] * q[3] + q[1] * q[2]), 1.0 - 2.0 * (q[2] * q[2] + q[3] * q[3]));
 }
+
+// World z of the block's long axis: 1 upright, 0 lying on a side.
+double block_uprightness(const double* q) { return 1.0 - 2.0 * (q[1] * q[1] + q[2] * q[2]); }
+constexpr double kToppled = 0.5;  // tilted more than 60 deg
 
 TaskSpec pick_insert_spec() {
   TaskSpec s;
@@ -87,11 +94,13 @@ class PickInsert final : public So101Task {
     d->mocap_pos[3 * mocap_ + 0] = hx;
     d->mocap_pos[3 * mocap_ + 1] = hy;
     d->mocap_pos[3 * mocap_ + 2] = 0.0;
-    // The perturbation: when the block first comes over the hole, after a random delay
-    // of up to 0.4 s, the fixture is shoved 1.5-3 cm (times the perturbation knob) in a
-    // random direction, sliding for 0.2 s, staying reachable.
+    // The perturbation: when the block is about to go in (over the hole, its bottom less
+    // than 5 mm above the opening), after a random delay of up to 0.2 s, the fixture is
+    // shoved 1.5-3 cm (times the perturbation knob) in a random direction, sliding for
+    // 0.2 s, staying reachable. A plan made before the shove lowers the block onto the
+    // wall or the table beside it and lets go there: the 4 cm block topples.
     const double hole_xy[2] = {hx, hy};
-    push_.plan(rng, hole_xy, 12.0, 0.015, 0.03, st.perturbation, {0.14, 0.23, 0.03, 0.11}, kPushTicks);
+    push_.plan(rng, hole_xy, 6.0, 0.015, 0.03, st.perturbation, {0.14, 0.23, 0.03, 0.11}, kPushTicks);
   }
 
   void forget_future() override { push_.forget_future(ticks_); }
@@ -102,7 +111,7 @@ class PickInsert final : public So101Task {
     if (!push_.armed()) {
       const double* bp = d->xpos + 3 * block_body_;
       const double dx = bp[0] - d->mocap_pos[3 * mocap_], dy = bp[1] - d->mocap_pos[3 * mocap_ + 1];
-      over_hole = std::hypot(dx, dy) < 0.01 && bp[2] < 0.07;
+      over_hole = std::hypot(dx, dy) < 0.01 && bp[2] - kBlockHalf[2] < kFixtureTop + 0.005;
     }
     push_.on_period(ticks_, over_hole, d->mocap_pos + 3 * mocap_);
   }
@@ -131,6 +140,9 @@ class PickInsert final : public So101Task {
     if (bp[2] < -0.05 || std::hypot(bp[0], bp[1]) > 0.6) {
       s.failed = true;
       s.failure = "block_lost";
+    } else if (block_uprightness(d->xquat + 4 * block_body_) < kToppled && bp[2] < kBlockHalf[2] - 0.002) {
+      s.failed = true;
+      s.failure = "block_toppled";
     }
     return s;
   }
@@ -218,13 +230,27 @@ class PickInsertExpert final : public Expert {
           phase_ = Phase::kApproach;
           break;
         }
-        if (bottom > kFixtureTop + 0.004) phase_ = Phase::kTransport;
+        if (bottom > kFixtureTop + 0.004) {
+          phase_ = Phase::kTransport;
+          wait_ = 0;
+        }
         break;
       case Phase::kTransport:
         jaw = kClosed;
         set(goal, hole[0] + off[0], hole[1] + off[1], carry_z);
         servo_.turn_held(q, block_yaw, kPi / 2, 0.5);  // the square block's faces to the hole's
         if (ee[2] - block[2] > 0.030) phase_ = Phase::kApproach;  // dropped
+        // Held down (the block caught on the rim, the fingers on a wall) for 1.5 s: let
+        // go and take it again.
+        if (ee[2] < carry_z - 0.006) {
+          if (++wait_ > 45) {
+            phase_ = Phase::kRelease;
+            wait_ = 0;
+            break;
+          }
+        } else {
+          wait_ = 0;
+        }
         if (align < 0.0012 && std::fabs(block_yaw) < 0.03) {
           phase_ = Phase::kInsert;
           wait_ = 0;
@@ -242,6 +268,7 @@ class PickInsertExpert final : public Expert {
         // Off the axis above the opening, or jammed for half a second: back up, realign.
         if ((align > 0.003 && bottom > kFixtureTop - 0.003) || ++wait_ > 15) {
           phase_ = Phase::kTransport;
+          wait_ = 0;
           servo_.set_target_z(carry_z);
         }
         if (bottom < kInsertedBottom - 0.003) {
@@ -257,6 +284,8 @@ class PickInsertExpert final : public Expert {
       case Phase::kRetreat:
         set(goal, target[0], target[1], carry_z);
         jaw = kOpen;
+        // Let go but the block is not in: it missed or came out with the fingers. Again.
+        if (align > kHoleHalf - kBlockHalf[0] + 0.001 || bottom > kInsertedBottom + 0.002) phase_ = Phase::kApproach;
         break;
     }
     // Slow near the block and the hole: the servos' P loop lags a moving target.

@@ -8,6 +8,8 @@
 #include <limits>
 
 #include "demos/demo_file.hpp"
+#include "experts/so101_cartesian.hpp"
+#include "sim/mujoco_model.hpp"
 #include "run/episode.hpp"
 #include "so101/so101_board.hpp"
 #include "tasks/so101_task.hpp"
@@ -163,6 +165,53 @@ TEST_CASE("the planning copy knows the present, not the future push") {
     differ += std::fabs(real[8] - planned[8]) + std::fabs(real[9] - planned[9]) > 0.005;
   }
   CHECK(differ > 0);
+}
+
+TEST_CASE("the Cartesian servo keeps the wrist roll target inside the joint's range") {
+  std::string error;
+  MjModelPtr m = load_model(models_dir() + "/so101_pick_insert.xml", &error);
+  INFO(error);
+  REQUIRE(static_cast<bool>(m));
+  const int j = joint_id(m.get(), "wrist_roll");
+  REQUIRE(j >= 0);
+  So101CartesianServo servo(m);
+  servo.reset();
+  double q[6] = {0.0, 0.2, 0.2, 1.1, 2.6, 0.0};  // roll near its upper stop
+  double ee[3];
+  float action[6];
+  // A held square that stays turned (the wrist at the stop cannot turn it): without the
+  // 90 deg symmetry the target would wind up past the stop without end.
+  for (int t = 0; t < 400; ++t) {
+    servo.observe(q, ee);
+    servo.turn_held(q, -0.3, 3.14159265358979323846 / 2, 0.5);
+    servo.command(q, ee, 0.003, 0.0, action);
+    REQUIRE(std::isfinite(action[4]));
+    CHECK(action[4] >= m->jnt_range[2 * j]);
+    CHECK(action[4] <= m->jnt_range[2 * j + 1]);
+  }
+}
+
+TEST_CASE("pick_insert: a block lying on its side is a named failure") {
+  std::unique_ptr<SimTask> task = make_task("so101_pick_insert");
+  REQUIRE(task != nullptr);
+  task->reset(3, Stochasticity());
+  CHECK(task->status().failed == false);
+  // Lay the block on its side on the table (90 deg about x), as a release onto the
+  // fixture's wall leaves it.
+  So101Task& so = static_cast<So101Task&>(*task);
+  mjData* d = so.plant().data();
+  const mjModel* mm = so.plant().model();
+  const int adr = mm->jnt_qposadr[joint_id(mm, "block")];
+  d->qpos[adr + 2] = 0.01;
+  d->qpos[adr + 3] = std::sqrt(0.5);
+  d->qpos[adr + 4] = std::sqrt(0.5);
+  d->qpos[adr + 5] = 0.0;
+  d->qpos[adr + 6] = 0.0;
+  mj_forward(mm, d);
+  const TaskStatus s = task->status();
+  CHECK(s.failed);
+  CHECK(s.failure == "block_toppled");
+  CHECK_FALSE(s.success);
 }
 
 TEST_CASE("demonstration files round-trip and refuse foreign or truncated files") {
