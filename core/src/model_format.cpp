@@ -88,6 +88,9 @@ const char* tensor_name(TensorId id) {
       "gru.block.w", "gru.block.b", "gru.block.norm", "gru.gate.w", "gru.gate.b",
       "prior.w0", "prior.b0", "prior.norm0", "prior.w1", "prior.b1", "prior.norm1", "prior.w2", "prior.b2",
       "post.w0", "post.b0", "post.norm0", "post.w1", "post.b1",
+      "pol.obs_mean", "pol.obs_std", "pol.act_mean", "pol.act_std",
+      "pol.w0", "pol.b0", "pol.norm0", "pol.w1", "pol.b1", "pol.norm1", "pol.w2", "pol.b2", "pol.norm2",
+      "pol.w3", "pol.b3",
   };
   static_assert(sizeof kNames / sizeof kNames[0] == static_cast<int>(TensorId::kTensorIdEnd),
                 "one name per tensor id");
@@ -153,6 +156,24 @@ int expected_tensors(ModelKind kind, const ModelDims& d, TensorSpec* out, Error*
     s.dense(TensorId::kPostW1, S, H);
     return s.n;
   }
+  if (kind == ModelKind::kFlowPolicy) {
+    static const int kUsed[] = {kDimObs, kDimAction, kDimHidden, kDimChunk, kDimTimeFeatures};
+    if (!only_slots_used(d, kUsed, 5) || d[kDimTimeFeatures] % 2 != 0) {
+      *err = Error::kBadDimensions;
+      return -1;
+    }
+    const std::uint32_t O = d[kDimObs], A = d[kDimAction], H = d[kDimHidden], C = d[kDimChunk],
+                        T = d[kDimTimeFeatures];
+    s.add(TensorId::kPolObsMean, O);
+    s.add(TensorId::kPolObsStd, O);
+    s.add(TensorId::kPolActMean, A);
+    s.add(TensorId::kPolActStd, A);
+    s.dense_norm(TensorId::kPolW0, H, O + C * A + T);
+    s.dense_norm(TensorId::kPolW1, H, H);
+    s.dense_norm(TensorId::kPolW2, H, H);
+    s.dense(TensorId::kPolW3, C * A, H);
+    return s.n;
+  }
   *err = Error::kUnknownModelKind;
   return -1;
 }
@@ -170,7 +191,8 @@ Error parse_model(ByteSpan file, ModelView* out) {
   if (file.size < kModelHeaderSize) return Error::kTruncated;
   if (get_u16(p + kOffVersion) != kModelVersion) return Error::kUnsupportedVersion;
   const auto kind = static_cast<ModelKind>(get_u16(p + kOffKind));
-  if (kind != ModelKind::kJepa && kind != ModelKind::kRssm) return Error::kUnknownModelKind;
+  if (kind != ModelKind::kJepa && kind != ModelKind::kRssm && kind != ModelKind::kFlowPolicy)
+    return Error::kUnknownModelKind;
   const std::uint32_t file_size = get_u32(p + kOffFileSize);
   const std::uint32_t count = get_u32(p + kOffTensorCount);
   const std::uint32_t table = get_u32(p + kOffTableOffset);
@@ -178,7 +200,17 @@ Error parse_model(ByteSpan file, ModelView* out) {
   if (file_size < kModelHeaderSize + 4) return Error::kBadLayerTable;
   if (reinterpret_cast<std::uintptr_t>(p) % alignof(float) != 0) return Error::kMisaligned;
   if (crc32(p, file_size - 4) != get_u32(p + file_size - 4)) return Error::kCrcMismatch;
-  if (get_u32(p + kOffFlags) != 0) return Error::kUnsupportedVersion;
+  const std::uint32_t flags = get_u32(p + kOffFlags);
+  if ((flags & ~kFlagMetadata) != 0) return Error::kUnsupportedVersion;
+  // Where the tensors must end: before the metadata block, or before the CRC.
+  std::size_t tensors_end = file_size - 4;
+  std::uint32_t metadata_size = 0;
+  if ((flags & kFlagMetadata) != 0) {
+    if (file_size < kModelHeaderSize + 8) return Error::kBadLayerTable;
+    metadata_size = get_u32(p + file_size - 8);
+    if (metadata_size == 0 || metadata_size > file_size - 8 - kModelHeaderSize) return Error::kBadLayerTable;
+    tensors_end = file_size - 8 - metadata_size;
+  }
 
   ModelView v;
   v.kind = kind;
@@ -192,7 +224,7 @@ Error parse_model(ByteSpan file, ModelView* out) {
   if (n > kMaxTensors) return Error::kOverCapacity;
   if (count != static_cast<std::uint32_t>(n) || table != kModelHeaderSize) return Error::kBadLayerTable;
   const std::size_t data_start = kModelHeaderSize + kTensorEntrySize * count;
-  if (data_start > file_size - 4) return Error::kBadLayerTable;
+  if (data_start > tensors_end) return Error::kBadLayerTable;
 
   std::size_t expected_offset = align_up(data_start);
   for (int i = 0; i < n; ++i) {
@@ -205,34 +237,41 @@ Error parse_model(ByteSpan file, ModelView* out) {
     // Tensors are packed in table order at aligned offsets: one layout, no overlaps.
     if (offset != expected_offset) return Error::kBadLayerTable;
     const std::size_t bytes = static_cast<std::size_t>(rows) * cols * sizeof(float);
-    if (offset + bytes > file_size - 4) return Error::kTruncated;
+    if (offset + bytes > tensors_end) return metadata_size > 0 ? Error::kBadLayerTable : Error::kTruncated;
     v.data[i] = reinterpret_cast<const float*>(p + offset);
     expected_offset = align_up(offset + bytes);
+  }
+  // The metadata block, when present, starts right after the last tensor (aligned).
+  if (metadata_size > 0) {
+    if (expected_offset != tensors_end) return Error::kBadLayerTable;
+    v.metadata = reinterpret_cast<const char*>(p + tensors_end);
+    v.metadata_size = metadata_size;
   }
   v.tensor_count = n;
   *out = v;
   return Error::kOk;
 }
 
-std::size_t model_file_size(ModelKind kind, const ModelDims& dims) {
+std::size_t model_file_size(ModelKind kind, const ModelDims& dims, std::size_t metadata_size) {
   TensorSpec specs[kMaxTensors];
   Error err;
   const int n = expected_tensors(kind, dims, specs, &err);
   if (n < 0 || n > kMaxTensors) return 0;
   std::size_t off = align_up(kModelHeaderSize + kTensorEntrySize * static_cast<std::size_t>(n));
   for (int i = 0; i < n; ++i) off = align_up(off + static_cast<std::size_t>(specs[i].rows) * specs[i].cols * sizeof(float));
-  return off + 4;
+  return off + (metadata_size > 0 ? metadata_size + 4 : 0) + 4;
 }
 
 Error write_model(ModelKind kind, const ModelDims& dims, float rms_eps, float ln_eps,
                   TensorFill fill, void* ctx, std::uint8_t* out, std::size_t capacity,
-                  std::size_t* written) {
+                  std::size_t* written, const char* metadata, std::size_t metadata_size) {
   TensorSpec specs[kMaxTensors];
   Error err = Error::kOk;
   const int n = expected_tensors(kind, dims, specs, &err);
   if (n < 0) return err;
   if (n > kMaxTensors) return Error::kOverCapacity;
-  const std::size_t size = model_file_size(kind, dims);
+  if (metadata_size > 0 && metadata == nullptr) return Error::kBadConfig;
+  const std::size_t size = model_file_size(kind, dims, metadata_size);
   if (size > capacity) return Error::kBufferTooSmall;
   if (size > 0xFFFFFFFFu) return Error::kOverCapacity;
   if (reinterpret_cast<std::uintptr_t>(out) % alignof(float) != 0) return Error::kMisaligned;
@@ -243,6 +282,7 @@ Error write_model(ModelKind kind, const ModelDims& dims, float rms_eps, float ln
   put_u32(out + kOffFileSize, static_cast<std::uint32_t>(size));
   put_u32(out + kOffTensorCount, static_cast<std::uint32_t>(n));
   put_u32(out + kOffTableOffset, kModelHeaderSize);
+  put_u32(out + kOffFlags, metadata_size > 0 ? kFlagMetadata : 0u);
   put_f32(out + kOffRmsEps, rms_eps);
   put_f32(out + kOffLnEps, ln_eps);
   for (int i = 0; i < kDimCount; ++i) put_u32(out + kOffDims + 4 * static_cast<std::size_t>(i), dims[i]);
@@ -256,6 +296,10 @@ Error write_model(ModelKind kind, const ModelDims& dims, float rms_eps, float ln
     put_u32(e + 12, static_cast<std::uint32_t>(off));
     fill(ctx, specs[i], reinterpret_cast<float*>(out + off));
     off = align_up(off + static_cast<std::size_t>(specs[i].rows) * specs[i].cols * sizeof(float));
+  }
+  if (metadata_size > 0) {
+    std::memcpy(out + off, metadata, metadata_size);
+    put_u32(out + off + metadata_size, static_cast<std::uint32_t>(metadata_size));
   }
   put_u32(out + size - 4, crc32(out, size - 4));
   *written = size;

@@ -225,3 +225,71 @@ TEST_CASE("random corruption never parses as a different valid model") {
   }
   CHECK(errors == 300);
 }
+
+TEST_CASE("a metadata block round-trips and a bad metadata length is refused") {
+  const char meta[] = "{\"kind\":\"lewm\",\"steps\":300,\"seed\":1}";
+  const std::size_t meta_size = sizeof meta - 1;
+  Pcg32 rng(3);
+  std::size_t n = 0;
+  REQUIRE(write_model(ModelKind::kJepa, test::small_jepa_dims(), 1e-6f, 1e-5f, test::fill_seeded, &rng, g_file,
+                      kBufSize, &n, meta, meta_size) == Error::kOk);
+  CHECK(n == model_file_size(ModelKind::kJepa, test::small_jepa_dims(), meta_size));
+  ModelView v;
+  REQUIRE(parse_model(ByteSpan{g_file, n}, &v) == Error::kOk);
+  REQUIRE(v.metadata != nullptr);
+  CHECK(v.metadata_size == meta_size);
+  CHECK(std::memcmp(v.metadata, meta, meta_size) == 0);
+  // The same tensors as the file without metadata: the block only follows them.
+  CHECK(g_jepa.bind(v) == Error::kOk);
+  // A length that reaches into the tensors, or zero, is a bad layer table.
+  std::memcpy(g_copy, g_file, n);
+  put_u32(g_copy + n - 8, static_cast<std::uint32_t>(meta_size + 16));
+  reseal(g_copy, n);
+  CHECK(parse(g_copy, n) == Error::kBadLayerTable);
+  put_u32(g_copy + n - 8, 0);
+  reseal(g_copy, n);
+  CHECK(parse(g_copy, n) == Error::kBadLayerTable);
+  // An unknown flag bit is refused.
+  std::memcpy(g_copy, g_file, n);
+  put_u32(g_copy + 20, 3u);
+  reseal(g_copy, n);
+  CHECK(parse(g_copy, n) == Error::kUnsupportedVersion);
+  // A file without metadata has none.
+  const std::size_t plain = make_jepa();
+  REQUIRE(parse_model(ByteSpan{g_file, plain}, &v) == Error::kOk);
+  CHECK(v.metadata == nullptr);
+  CHECK(v.metadata_size == 0);
+}
+
+TEST_CASE("a flow policy file parses with its layer table; the world models refuse it") {
+  ModelDims d;
+  d[kDimObs] = 5;
+  d[kDimAction] = 2;
+  d[kDimHidden] = 16;
+  d[kDimChunk] = 4;
+  d[kDimTimeFeatures] = 6;
+  const std::size_t n = test::make_seeded_model(ModelKind::kFlowPolicy, d, 5, g_file, kBufSize);
+  REQUIRE(n > 0);
+  ModelView v;
+  REQUIRE(parse_model(ByteSpan{g_file, n}, &v) == Error::kOk);
+  CHECK(v.kind == ModelKind::kFlowPolicy);
+  CHECK(v.tensor_count == 15);
+  CHECK(v.tensor(TensorId::kPolW0) != nullptr);
+  bool found = false;
+  for (int i = 0; i < v.tensor_count; ++i) {
+    if (v.specs[i].id == TensorId::kPolW0) {
+      found = true;
+      CHECK(v.specs[i].rows == 16);
+      CHECK(v.specs[i].cols == 5 + 4 * 2 + 6);
+    }
+  }
+  CHECK(found);
+  CHECK(g_jepa.bind(v) == Error::kWrongModelKind);
+  CHECK(g_rssm.bind(v) == Error::kWrongModelKind);
+  // Odd time features, or a world-model slot set, are bad dimensions.
+  d[kDimTimeFeatures] = 5;
+  CHECK(model_file_size(ModelKind::kFlowPolicy, d) == 0);
+  d[kDimTimeFeatures] = 6;
+  d[kDimLatent] = 8;
+  CHECK(model_file_size(ModelKind::kFlowPolicy, d) == 0);
+}

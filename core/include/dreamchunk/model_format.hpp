@@ -21,10 +21,15 @@ constexpr std::size_t kModelHeaderSize = 96;
 constexpr std::size_t kTensorEntrySize = 16;
 constexpr std::size_t kTensorAlign = 16;
 constexpr int kMaxTensors = 48;
+// Header flags. Bit 0: a metadata block follows the last tensor (docs/model-format.md):
+// its bytes (UTF-8 JSON by convention: the training config), then a u32 length, then the
+// CRC. Any other bit is refused.
+constexpr std::uint32_t kFlagMetadata = 1u;
 
 enum class ModelKind : std::uint16_t {
   kJepa = 1,  // LeWM / EB-JEPA: deterministic latent, SPEC section 2
   kRssm = 2,  // R2-Dreamer style RSSM, argmax prior in dreams
+  kFlowPolicy = 3,  // flow-matching chunk policy (SPEC section 4), the simulated VLA
 };
 
 enum class DType : std::uint16_t { kF32 = 1 };
@@ -43,6 +48,8 @@ enum Dim : int {
   kDimStochCats,     // RSSM categoricals: 32
   kDimStochClasses,  // RSSM classes per categorical: 16
   kDimBlocks,        // RSSM GRU blocks: 8
+  kDimChunk,         // flow policy: chunk length H
+  kDimTimeFeatures,  // flow policy: sin/cos features of the flow time tau (even)
   kDimCount = 16,
 };
 
@@ -71,6 +78,11 @@ enum class TensorId : std::uint16_t {
   // RSSM prior head on h (two hidden layers) and posterior head on [h; embed].
   kPriorW0, kPriorB0, kPriorNorm0, kPriorW1, kPriorB1, kPriorNorm1, kPriorW2, kPriorB2,
   kPostW0, kPostB0, kPostNorm0, kPostW1, kPostB1,
+  // Flow policy: observation and action normalisation (x_norm = (x - mean) / std), then
+  // the velocity MLP on [obs_norm; x_tau (H x A); time features]: three hidden layers
+  // (Linear + RMSNorm + SiLU) and the output Linear to H x A.
+  kPolObsMean, kPolObsStd, kPolActMean, kPolActStd,
+  kPolW0, kPolB0, kPolNorm0, kPolW1, kPolB1, kPolNorm1, kPolW2, kPolB2, kPolNorm2, kPolW3, kPolB3,
   kTensorIdEnd
 };
 
@@ -94,6 +106,8 @@ struct ModelView {
   int tensor_count = 0;
   TensorSpec specs[kMaxTensors] = {};
   const float* data[kMaxTensors] = {};  // points into the parsed span
+  const char* metadata = nullptr;  // the metadata block, not NUL-terminated; null if none
+  std::uint32_t metadata_size = 0;
 
   const float* tensor(TensorId id) const;
 };
@@ -105,9 +119,10 @@ Error parse_model(ByteSpan file, ModelView* out);
 // Writing (host tools and tests). fill() writes spec.rows * spec.cols floats.
 using TensorFill = void (*)(void* ctx, const TensorSpec& spec, float* dst);
 
-std::size_t model_file_size(ModelKind kind, const ModelDims& dims);
+// metadata_size > 0 adds the metadata block (and sets kFlagMetadata).
+std::size_t model_file_size(ModelKind kind, const ModelDims& dims, std::size_t metadata_size = 0);
 Error write_model(ModelKind kind, const ModelDims& dims, float rms_eps, float ln_eps,
                   TensorFill fill, void* ctx, std::uint8_t* out, std::size_t capacity,
-                  std::size_t* written);
+                  std::size_t* written, const char* metadata = nullptr, std::size_t metadata_size = 0);
 
 }  // namespace dc
