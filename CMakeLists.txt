@@ -8,6 +8,7 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
 option(DC_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(DC_BUILD_BENCH "Build the Google Benchmark host benchmarks" ON)
+option(DC_WITH_TORCH "Build the libtorch training tools (dreamchunk train) when libtorch is found" ON)
 
 # DC_BARE_METAL is set by toolchains/arm-none-eabi-cortex-m7.cmake.
 if(DC_SANITIZE)

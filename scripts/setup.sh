@@ -9,7 +9,7 @@ packages=(
   g++-aarch64-linux-gnu qemu-user
   gcc-arm-none-eabi libnewlib-arm-none-eabi libstdc++-arm-none-eabi-newlib qemu-system-arm
   valgrind
-  libmujoco-dev libcli11-dev nlohmann-json3-dev gnuplot-nox
+  libmujoco-dev libtorch-dev libcli11-dev nlohmann-json3-dev gnuplot-nox
 )
 
 missing=()

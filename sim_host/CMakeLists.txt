@@ -37,3 +37,15 @@ target_compile_definitions(dc_sim PUBLIC DC_MODELS_DIR="${CMAKE_CURRENT_SOURCE_D
 
 add_executable(dreamchunk cli/main.cpp)
 target_link_libraries(dreamchunk PRIVATE dc_sim CLI11::CLI11)
+
+# Training tools on libtorch (Debian libtorch-dev): optional, the core never links it.
+if(DC_WITH_TORCH)
+  find_package(Torch QUIET)
+  if(Torch_FOUND)
+    add_subdirectory(train)
+    target_link_libraries(dreamchunk PRIVATE dc_train)
+    target_compile_definitions(dreamchunk PRIVATE DC_HAVE_TORCH=1)
+  else()
+    message(STATUS "libtorch not found: `dreamchunk train` is not built (apt-get install libtorch-dev)")
+  endif()
+endif()

@@ -20,6 +20,9 @@
 #include "run/episode.hpp"
 #include "run/plots.hpp"
 #include "tasks/task.hpp"
+#ifdef DC_HAVE_TORCH
+#include "train/train_cli.hpp"
+#endif
 
 using namespace dc::sim;
 
@@ -249,6 +252,9 @@ int main(int argc, char** argv) {
     else std::printf("%s: %zu episodes (%d successful of %d) written to %s\n", task_name.c_str(), d.episodes.size(), successes, episodes, out_path.c_str());
   });
 
+#ifdef DC_HAVE_TORCH
+  dc::train::add_train_commands(app);
+#endif
   CLI11_PARSE(app, argc, argv);
   return 0;
 }

@@ -1,0 +1,82 @@
+#include "train/loss_curve.hpp"
+
+#include <algorithm>
+#include <cstdio>
+#include <cstdlib>
+#include <fstream>
+
+namespace dc {
+namespace train {
+
+void LossCurve::add(int step, const std::vector<double>& values) {
+  steps_.push_back(step);
+  values_.push_back(values);
+}
+
+double LossCurve::head_mean(int c, int n) const {
+  const int k = std::min(n, rows());
+  double s = 0;
+  for (int i = 0; i < k; ++i) s += values_[static_cast<std::size_t>(i)][static_cast<std::size_t>(c)];
+  return k > 0 ? s / k : 0.0;
+}
+
+double LossCurve::tail_mean(int c, int n) const {
+  const int k = std::min(n, rows());
+  double s = 0;
+  for (int i = rows() - k; i < rows(); ++i) s += values_[static_cast<std::size_t>(i)][static_cast<std::size_t>(c)];
+  return k > 0 ? s / k : 0.0;
+}
+
+bool LossCurve::write(const std::string& csv, const std::string& png, const std::string& title,
+                      std::string* error) const {
+  {
+    std::ofstream f(csv);
+    if (!f) {
+      *error = "cannot write " + csv;
+      return false;
+    }
+    f << "step";
+    for (const std::string& c : columns_) f << "," << c;
+    f << "\n";
+    for (std::size_t r = 0; r < steps_.size(); ++r) {
+      f << steps_[r];
+      for (double v : values_[r]) {
+        char buf[32];
+        std::snprintf(buf, sizeof buf, "%.6g", v);
+        f << "," << buf;
+      }
+      f << "\n";
+    }
+  }
+  if (png.empty()) return true;
+  const std::string gp = png + ".gp";
+  {
+    std::ofstream g(gp);
+    g << "set datafile separator ','\nset key top right\nset grid\nset termoption noenhanced\n"
+      << "set terminal png size 1000,600\nset output '" << png << "'\nset title '" << title << "'\n"
+      << "set xlabel 'step'\nset ylabel 'loss'\nset logscale y\nplot ";
+    for (std::size_t c = 0; c < columns_.size(); ++c)
+      g << (c ? ", " : "") << "'" << csv << "' every ::1 using 1:" << c + 2 << " with lines title '" << columns_[c] << "'";
+    g << "\n";
+  }
+  const std::string command = "gnuplot '" + gp + "' 2> /dev/null";
+  if (std::system(command.c_str()) != 0) {
+    *error = "gnuplot failed (is gnuplot-nox installed?): " + command;
+    return false;
+  }
+  std::remove(gp.c_str());
+  return true;
+}
+
+void print_progress(const std::string& what, int step, int total, const std::string& tail) {
+  const int width = 30;
+  const int filled = total > 0 ? width * step / total : width;
+  std::string bar(static_cast<std::size_t>(filled), '#');
+  bar.resize(width, '.');
+  std::fprintf(stderr, "\r%s [%s] %d/%d  %s", what.c_str(), bar.c_str(), step, total, tail.c_str());
+  if (step >= total) std::fprintf(stderr, "\n");
+  std::fflush(stderr);
+}
+
+}  // namespace train
+}  // namespace dc
