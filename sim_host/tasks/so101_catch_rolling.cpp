@@ -5,8 +5,8 @@
 // basket x, y (m, centre). Positions only: the ball's velocity is not observed, the
 // expert estimates it from its own memory of past observations.
 // Action (6): absolute joint position targets (rad) at 30 Hz.
-// Scene: the ball (35 mm, 20 g) is launched from one side (|y| = 16 cm) across the front
-// of the arm at 0.08-0.15 m/s, crossing y = 0 at x 0.18-0.23 m with a heading within
+// Scene: the ball (35 mm, 20 g) is launched from one side (|y| = 14 cm) across the front
+// of the arm at 0.08-0.15 m/s, crossing y = 0 at x 0.17-0.22 m with a heading within
 // +-0.2 rad of the y axis; its rolling resistance coefficient is drawn per episode. The
 // basket (70 mm inside, 30 mm high walls) stands on the side the ball comes from, off its
 // path, 16-20 cm from the base.
@@ -19,8 +19,6 @@
 // table) and the jaw has let go of it. Failure: the ball rolled out of reach (more than
 // 32 cm from the base).
 #include <cmath>
-#include <cstdio>
-#include <cstdlib>
 #include <memory>
 
 #include "experts/so101_cartesian.hpp"
@@ -93,7 +91,7 @@ class CatchRolling final : public So101Task {
   void randomize(Gaussian& rng, const Stochasticity& st) override {
     mjData* d = plant().data();
     const double side = rng.uniform(0.0, 1.0) < 0.5 ? 1.0 : -1.0;  // the ball comes from +y or -y
-    const double xc = rng.uniform(0.18, 0.23);                      // where it crosses y = 0
+    const double xc = rng.uniform(0.17, 0.22);                      // where it crosses y = 0
     const double dev = rng.uniform(-0.2, 0.2);                      // heading off the y axis
     const double speed = rng.uniform(0.08, 0.15);
     // Rolling resistance coefficient (resisting force / weight): 0.001-0.0025, a hard
@@ -102,7 +100,7 @@ class CatchRolling final : public So101Task {
     crr_ = rng.uniform(0.001, 0.0025);
     const double heading = -side * kPi / 2 + side * dev;
     const double u[2] = {std::cos(heading), std::sin(heading)};
-    const double back = 0.16 / std::fabs(u[1]);
+    const double back = 0.14 / std::fabs(u[1]);
     const double start[2] = {xc - back * u[0], -back * u[1]};
     double* bq = d->qpos + ball_qpos_;
     bq[0] = start[0];
@@ -151,9 +149,15 @@ class CatchRolling final : public So101Task {
     if (!free_rolling) return;
     // Rolling resistance as a force at the centre against the motion: on a rolling ball
     // it decelerates like the resisting torque crr * N * r would (a = crr g / (7/5)).
-    if (speed > 0.005) {
+    // Slower than it loses in one period, it comes to rest (the resistance is static
+    // friction in the rolling contact then, and a constant force would reverse it).
+    const double period = 1.0 / spec_.control_hz;
+    if (speed > crr_ * kG / 1.4 * period) {
       f[0] = -crr_ * kBallMass * kG * bv[0] / speed;
       f[1] = -crr_ * kBallMass * kG * bv[1] / speed;
+    } else {
+      bv[0] = bv[1] = bv[3] = bv[4] = 0.0;
+      return;
     }
     if (!bumps_on_ || speed < 0.02) return;
     if (rng_.uniform(0.0, 1.0) >= kBumpRate) return;
@@ -278,7 +282,7 @@ class CatchRollingExpert final : public Expert {
     switch (phase_) {
       case Phase::kTrack: {
         // At rest against the fixed finger, between the fingers: close.
-        if (on_table && along > 0.002 && along < 0.024 && std::fabs(across) < 0.012 && speed < 0.06) {
+        if (on_table && along > 0.002 && along < 0.024 && std::fabs(across) < 0.009 && recent_speed() < 0.03) {
           phase_ = Phase::kClose;
           wait_ = 0;
           break;
@@ -306,7 +310,11 @@ class CatchRollingExpert final : public Expert {
         // The closing axis points back along the path: the fixed finger downstream.
         if (dist > 0.04) servo_.align_closing(q, std::atan2(-heading_[1], -heading_[0]), 2 * kPi, 0.5);
         // ee so the ball, stopped against the fixed finger's pad, is at the stop point.
+        // Down to the catch height only near the spot: moving low, the finger's pad could
+        // touch the table and its friction hold the arm back.
         set(goal, stop_[0] + kStopOffset * heading_[0], stop_[1] + kStopOffset * heading_[1], kCatchZ);
+        const double off_spot = std::hypot(goal[0] - ee[0], goal[1] - ee[1]);
+        goal[2] = kCatchZ + std::fmin(1.0, std::fmax(0.0, (off_spot - 0.006) / 0.02)) * (kLow - kCatchZ);
         step = 0.006;
         break;
       }
@@ -379,7 +387,6 @@ class CatchRollingExpert final : public Expert {
         break;
     }
     servo_.command(q, goal, step, jaw, action);
-    if (std::getenv("CATCH_DEBUG")) std::fprintf(stderr, "DBG ph=%d ee=(%.3f %.3f %.3f) ball=(%.3f %.3f %.3f) v=%.3f hd=(%.2f %.2f) stop=(%.3f %.3f) along=%.3f across=%.3f goal=(%.3f %.3f %.3f)\n", static_cast<int>(phase_), ee[0], ee[1], ee[2], ball[0], ball[1], ball[2], speed, heading_[0], heading_[1], stop_[0], stop_[1], along, across, goal[0], goal[1], goal[2]);
     return true;
   }
 
@@ -413,6 +420,12 @@ class CatchRollingExpert final : public Expert {
     hist_[0][0] = ball[0];
     hist_[0][1] = ball[1];
     if (count_ < kHistory) ++count_;
+  }
+
+  // Speed over the last two periods only (m/s): has the ball come to rest?
+  double recent_speed() const {
+    if (count_ < 3) return 1.0;
+    return std::hypot(hist_[0][0] - hist_[2][0], hist_[0][1] - hist_[2][1]) * 15.0;
   }
 
   // Least-squares slope through the remembered positions (m/s).
@@ -451,7 +464,7 @@ class CatchRollingExpert final : public Expert {
     for (int k = 0; k < 60; ++k, s += 0.005) {
       const double x = ball[0] + s * heading_[0], y = ball[1] + s * heading_[1];
       const double r = std::hypot(x, y);
-      if (r > 0.15 && r < 0.25) break;
+      if (r > 0.16 && r < 0.25) break;
     }
     stop_[0] = ball[0] + s * heading_[0];
     stop_[1] = ball[1] + s * heading_[1];
