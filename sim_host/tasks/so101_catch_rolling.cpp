@@ -77,13 +77,10 @@ class CatchRolling final : public So101Task {
   }
   CatchRolling(const CatchRolling&) = default;
 
-  // For tests: the number of bumps so far and whether future bumps are on.
-  int bumps() const { return bumps_; }
-  bool bumps_on() const { return bumps_on_; }
-
  protected:
   void home_pose(double* q) const override {
-    // Tool pointing down 7 cm above the table, 20 cm in front of the base, jaw closed-ish.
+    // Tool pointing down 7 cm above the table, 20 cm in front of the base, jaw at 0
+    // (the expert opens it wide at once).
     const double home[6] = {kHome[0], kHome[1], kHome[2], kHome[3], 0.0487, 0.0};
     for (int i = 0; i < 6; ++i) q[i] = home[i];
   }
@@ -131,7 +128,6 @@ class CatchRolling final : public So101Task {
     d->mocap_pos[3 * mocap_ + 2] = 0.0;
     bump_scale_ = st.perturbation;
     bumps_on_ = st.perturbation > 0.0;
-    bumps_ = 0;
   }
 
   // The bumps to come are the future; the ball's present motion and the table's rolling
@@ -171,7 +167,6 @@ class CatchRolling final : public So101Task {
       bv[k] = c * x - s * y;
       bv[k + 1] = s * x + c * y;
     }
-    ++bumps_;
   }
 
   void read_features(float* f) const override {
@@ -225,7 +220,6 @@ class CatchRolling final : public So101Task {
   double crr_ = 0.0;
   double bump_scale_ = 1.0;
   bool bumps_on_ = true;
-  int bumps_ = 0;
 };
 
 // The expert: a phase machine closed loop on the observation. It estimates the ball's
