@@ -14,6 +14,7 @@
 #include <unistd.h>
 
 #include <CLI/CLI.hpp>
+#include <mujoco/mujoco.h>
 #include <nlohmann/json.hpp>
 
 #include "demos/demo_file.hpp"
@@ -91,6 +92,9 @@ bool known_task(const std::string& name) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  // MuJoCo's warnings (a non-convex line search now and then) go to stderr, not in front
+  // of the JSON on stdout, and not into MUJOCO_LOG.TXT in the working directory.
+  mju_user_warning = [](const char* message) { std::fprintf(stderr, "MuJoCo: %s\n", message); };
   CLI::App app{"dreamchunk: DREAM-Chunk runtime, host tools and simulation"};
   app.require_subcommand(1);
 
