@@ -30,6 +30,7 @@ add_library(dc_sim STATIC
   run/episode.cpp
   run/plots.cpp
   demos/demo_file.cpp
+  policy/flow_policy.cpp
 )
 target_include_directories(dc_sim PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(dc_sim PUBLIC dc_core dc_hal dc_boards dc_firmware dc_sim_servo dc_sim_panda mujoco::mujoco

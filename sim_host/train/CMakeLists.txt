@@ -14,5 +14,6 @@ add_library(dc_train STATIC
   train_cli.cpp
   export.cpp
   loss_curve.cpp
+  policy_train.cpp
 )
 target_link_libraries(dc_train PUBLIC dc_sim ${TORCH_LIBRARIES} CLI11::CLI11 nlohmann_json::nlohmann_json)

@@ -1,0 +1,294 @@
+#include "train/policy_train.hpp"
+
+#include <torch/torch.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <map>
+#include <random>
+
+#include <nlohmann/json.hpp>
+
+#include "dreamchunk/model_format.hpp"
+#include "tasks/task.hpp"
+#include "train/export.hpp"
+#include "train/loss_curve.hpp"
+
+namespace dc {
+namespace train {
+namespace {
+
+constexpr float kRmsEps = 1e-6f;
+constexpr double kPi = 3.14159265358979323846;
+
+// RMSNorm as the core computes it: scale * x / sqrt(mean(x^2) + eps).
+struct RmsNormImpl : torch::nn::Module {
+  explicit RmsNormImpl(int64_t dim) { scale = register_parameter("scale", torch::ones({dim})); }
+  torch::Tensor forward(const torch::Tensor& x) {
+    return x * torch::rsqrt(x.pow(2).mean(-1, true) + kRmsEps) * scale;
+  }
+  torch::Tensor scale;
+};
+TORCH_MODULE(RmsNorm);
+
+// The velocity MLP of docs/model-format.md (kind 3): three Linear + RMSNorm + SiLU, Linear.
+struct VelocityNetImpl : torch::nn::Module {
+  VelocityNetImpl(int64_t in, int64_t hidden, int64_t out)
+      : l0(register_module("l0", torch::nn::Linear(in, hidden))),
+        l1(register_module("l1", torch::nn::Linear(hidden, hidden))),
+        l2(register_module("l2", torch::nn::Linear(hidden, hidden))),
+        l3(register_module("l3", torch::nn::Linear(hidden, out))),
+        n0(register_module("n0", RmsNorm(hidden))),
+        n1(register_module("n1", RmsNorm(hidden))),
+        n2(register_module("n2", RmsNorm(hidden))) {
+    // A small output layer: the initial velocity field is near zero.
+    torch::NoGradGuard g;
+    l3->weight.mul_(0.1);
+    l3->bias.zero_();
+  }
+  torch::Tensor forward(const torch::Tensor& x) {
+    torch::Tensor h = torch::silu(n0(l0(x)));
+    h = torch::silu(n1(l1(h)));
+    h = torch::silu(n2(l2(h)));
+    return l3(h);
+  }
+  torch::nn::Linear l0, l1, l2, l3;
+  RmsNorm n0, n1, n2;
+};
+TORCH_MODULE(VelocityNet);
+
+// phi(tau) exactly as policy/flow_policy.cpp: sin(pi 2^j tau), cos(pi 2^j tau).
+torch::Tensor time_features(const torch::Tensor& tau, int count) {
+  std::vector<torch::Tensor> f;
+  for (int j = 0; j < count / 2; ++j) {
+    const double w = kPi * static_cast<double>(1 << j);
+    f.push_back(torch::sin(tau * w));
+    f.push_back(torch::cos(tau * w));
+  }
+  return torch::stack(f, 1);
+}
+
+struct Dataset {
+  torch::Tensor obs;     // samples x O, normalised
+  torch::Tensor chunks;  // samples x H*A, normalised
+};
+
+// Per-dimension mean and std over rows; a constant dimension gets std 1.
+void stats(const std::vector<float>& data, int dim, std::vector<float>* mean, std::vector<float>* stdev) {
+  const std::size_t rows = data.size() / static_cast<std::size_t>(dim);
+  mean->assign(static_cast<std::size_t>(dim), 0.0f);
+  stdev->assign(static_cast<std::size_t>(dim), 1.0f);
+  for (int i = 0; i < dim; ++i) {
+    double s = 0, s2 = 0;
+    for (std::size_t r = 0; r < rows; ++r) {
+      const double v = data[r * static_cast<std::size_t>(dim) + static_cast<std::size_t>(i)];
+      s += v;
+      s2 += v * v;
+    }
+    const double m = rows ? s / static_cast<double>(rows) : 0.0;
+    const double var = rows ? s2 / static_cast<double>(rows) - m * m : 0.0;
+    (*mean)[static_cast<std::size_t>(i)] = static_cast<float>(m);
+    (*stdev)[static_cast<std::size_t>(i)] = var > 1e-10 ? static_cast<float>(std::sqrt(var)) : 1.0f;
+  }
+}
+
+Dataset build(const sim::DemoSet& d, const std::vector<int>& episodes, int chunk, const std::vector<float>& om,
+              const std::vector<float>& os, const std::vector<float>& am, const std::vector<float>& as) {
+  const int O = d.obs_dim, A = d.action_dim;
+  std::vector<float> obs, ch;
+  for (int e : episodes) {
+    const sim::DemoEpisode& ep = d.episodes[static_cast<std::size_t>(e)];
+    const auto len = static_cast<int>(ep.length);
+    for (int t = 0; t < len; ++t) {
+      const std::size_t row = ep.start + static_cast<std::size_t>(t);
+      for (int i = 0; i < O; ++i)
+        obs.push_back((d.observations[row * static_cast<std::size_t>(O) + static_cast<std::size_t>(i)] - om[static_cast<std::size_t>(i)]) / os[static_cast<std::size_t>(i)]);
+      for (int k = 0; k < chunk; ++k) {
+        const std::size_t r = ep.start + static_cast<std::size_t>(std::min(t + k, len - 1));
+        for (int i = 0; i < A; ++i)
+          ch.push_back((d.actions[r * static_cast<std::size_t>(A) + static_cast<std::size_t>(i)] - am[static_cast<std::size_t>(i)]) / as[static_cast<std::size_t>(i)]);
+      }
+    }
+  }
+  Dataset out;
+  const auto n = static_cast<int64_t>(obs.size() / static_cast<std::size_t>(O));
+  out.obs = torch::from_blob(obs.data(), {n, O}, torch::kFloat32).clone();
+  out.chunks = torch::from_blob(ch.data(), {n, static_cast<int64_t>(chunk) * A}, torch::kFloat32).clone();
+  return out;
+}
+
+// Flow-matching loss on rows idx of ds, with tau and eps from the global generator.
+torch::Tensor fm_loss(VelocityNet& net, const Dataset& ds, const torch::Tensor& idx, int tf) {
+  const torch::Tensor o = ds.obs.index_select(0, idx), a = ds.chunks.index_select(0, idx);
+  const torch::Tensor tau = torch::rand({idx.size(0)});
+  const torch::Tensor eps = torch::randn_like(a);
+  const torch::Tensor x = (1 - tau.unsqueeze(1)) * eps + tau.unsqueeze(1) * a;
+  const torch::Tensor v = net->forward(torch::cat({o, x, time_features(tau, tf)}, 1));
+  return torch::mse_loss(v, a - eps);
+}
+
+void copy_tensor(const torch::Tensor& t, float* dst) {
+  const torch::Tensor c = t.detach().contiguous().to(torch::kFloat32);
+  std::memcpy(dst, c.data_ptr<float>(), static_cast<std::size_t>(c.numel()) * sizeof(float));
+}
+
+}  // namespace
+
+bool train_policy(const sim::DemoSet& demos, const PolicyTrainConfig& cfg, const std::string& out_path,
+                  const std::string& csv, const std::string& png, PolicyTrainReport* report, std::string* error) {
+  const auto t0 = std::chrono::steady_clock::now();
+  int chunk = cfg.chunk;
+  if (chunk <= 0) {
+    std::unique_ptr<sim::SimTask> task = sim::make_task(demos.task);
+    chunk = task ? task->spec().chunk_length : 0;
+  }
+  if (chunk <= 0 || demos.obs_dim <= 0 || demos.action_dim <= 0 || cfg.time_features % 2 != 0 || cfg.hidden <= 0) {
+    *error = "bad configuration (chunk length, dimensions or time features)";
+    return false;
+  }
+  std::vector<int> episodes;
+  for (std::size_t e = 0; e < demos.episodes.size(); ++e)
+    if (!cfg.successful_only || demos.episodes[e].success) episodes.push_back(static_cast<int>(e));
+  if (episodes.size() < 2) {
+    *error = "need at least two (successful) demonstration episodes";
+    return false;
+  }
+  const auto n_val = std::max<std::size_t>(1, static_cast<std::size_t>(cfg.val_fraction * static_cast<double>(episodes.size())));
+  const std::vector<int> train_eps(episodes.begin(), episodes.end() - static_cast<std::ptrdiff_t>(n_val));
+  const std::vector<int> val_eps(episodes.end() - static_cast<std::ptrdiff_t>(n_val), episodes.end());
+
+  std::vector<float> om, os, am, as;
+  stats(demos.observations, demos.obs_dim, &om, &os);
+  stats(demos.actions, demos.action_dim, &am, &as);
+
+  torch::manual_seed(cfg.seed);
+  torch::set_num_threads(std::max(1, cfg.threads));
+  const Dataset train = build(demos, train_eps, chunk, om, os, am, as);
+  const Dataset val = build(demos, val_eps, chunk, om, os, am, as);
+  const int O = demos.obs_dim, A = demos.action_dim, tf = cfg.time_features;
+  VelocityNet net(O + chunk * A + tf, cfg.hidden, chunk * A);
+  torch::optim::AdamW opt(net->parameters(), torch::optim::AdamWOptions(cfg.lr).weight_decay(cfg.weight_decay));
+
+  std::mt19937_64 gen(cfg.seed);
+  const int64_t n_train = train.obs.size(0), n_val_rows = val.obs.size(0);
+  std::uniform_int_distribution<int64_t> pick(0, n_train - 1);
+  // A fixed validation subset and fixed flow noise for it: comparable across steps.
+  const int64_t val_rows = std::min<int64_t>(n_val_rows, 2048);
+  const torch::Tensor val_idx = torch::arange(val_rows);
+  LossCurve curve({"train_fm", "val_fm"});
+  std::vector<int64_t> idx(static_cast<std::size_t>(cfg.batch));
+  double running = 0.0;
+  int running_n = 0;
+  for (int step = 1; step <= cfg.steps; ++step) {
+    for (auto& i : idx) i = pick(gen);
+    const torch::Tensor bi = torch::from_blob(idx.data(), {cfg.batch}, torch::kInt64).clone();
+    opt.zero_grad();
+    torch::Tensor loss = fm_loss(net, train, bi, tf);
+    loss.backward();
+    opt.step();
+    running += loss.item<double>();
+    ++running_n;
+    if (step % cfg.log_every == 0 || step == cfg.steps) {
+      double vl;
+      {
+        torch::NoGradGuard ng;
+        vl = fm_loss(net, val, val_idx, tf).item<double>();
+      }
+      curve.add(step, {running / running_n, vl});
+      if (cfg.progress) {
+        char tail[96];
+        std::snprintf(tail, sizeof tail, "loss %.4f  val %.4f", running / running_n, vl);
+        print_progress("train policy " + demos.task, step, cfg.steps, tail);
+      }
+      running = 0.0;
+      running_n = 0;
+    }
+  }
+  report->first_loss = curve.head_mean(0, 3);
+  report->last_loss = curve.tail_mean(0, 3);
+  report->val_loss = curve.tail_mean(1, 3);
+  report->train_samples = static_cast<int>(n_train);
+  report->val_samples = static_cast<int>(n_val_rows);
+  report->seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+
+  if (!csv.empty() && !curve.write(csv, png, "flow-matching policy: " + demos.task, error)) return false;
+
+  ModelDims dims;
+  dims[kDimObs] = static_cast<std::uint32_t>(O);
+  dims[kDimAction] = static_cast<std::uint32_t>(A);
+  dims[kDimHidden] = static_cast<std::uint32_t>(cfg.hidden);
+  dims[kDimChunk] = static_cast<std::uint32_t>(chunk);
+  dims[kDimTimeFeatures] = static_cast<std::uint32_t>(tf);
+  std::map<TensorId, torch::Tensor> t = {
+      {TensorId::kPolW0, net->l0->weight}, {TensorId::kPolB0, net->l0->bias}, {TensorId::kPolNorm0, net->n0->scale},
+      {TensorId::kPolW1, net->l1->weight}, {TensorId::kPolB1, net->l1->bias}, {TensorId::kPolNorm1, net->n1->scale},
+      {TensorId::kPolW2, net->l2->weight}, {TensorId::kPolB2, net->l2->bias}, {TensorId::kPolNorm2, net->n2->scale},
+      {TensorId::kPolW3, net->l3->weight}, {TensorId::kPolB3, net->l3->bias},
+  };
+  const std::map<TensorId, const std::vector<float>*> s = {
+      {TensorId::kPolObsMean, &om}, {TensorId::kPolObsStd, &os}, {TensorId::kPolActMean, &am}, {TensorId::kPolActStd, &as}};
+  FillFn fill = [&](const TensorSpec& spec, float* dst) {
+    auto it = t.find(spec.id);
+    if (it != t.end()) {
+      copy_tensor(it->second, dst);
+      return;
+    }
+    const std::vector<float>& v = *s.at(spec.id);
+    std::copy(v.begin(), v.end(), dst);
+  };
+  nlohmann::json meta;
+  meta["model"] = "flow_policy";
+  meta["task"] = demos.task;
+  meta["demos"] = {{"episodes", demos.episodes.size()}, {"used", episodes.size()}, {"sigma_exposure", demos.sigma_exposure},
+                   {"backlash_deg", demos.backlash_deg}, {"seed", demos.seed}};
+  meta["config"] = {{"chunk", chunk}, {"hidden", cfg.hidden}, {"time_features", tf}, {"steps", cfg.steps},
+                    {"batch", cfg.batch}, {"lr", cfg.lr}, {"weight_decay", cfg.weight_decay}, {"seed", cfg.seed},
+                    {"euler_steps", 5}, {"successful_only", cfg.successful_only}, {"val_fraction", cfg.val_fraction}};
+  meta["result"] = {{"train_loss", report->last_loss}, {"val_loss", report->val_loss}, {"train_samples", n_train},
+                    {"val_samples", n_val_rows}};
+  return export_model_file(out_path, ModelKind::kFlowPolicy, dims, kRmsEps, 1e-5f, fill, meta.dump(), error);
+}
+
+void add_train_policy_command(CLI::App* train) {
+  CLI::App* c = train->add_subcommand("policy", "Train the flow-matching chunk policy on demonstrations");
+  auto demos = std::make_shared<std::string>();
+  auto out = std::make_shared<std::string>();
+  auto csv = std::make_shared<std::string>();
+  auto png = std::make_shared<std::string>();
+  auto cfg = std::make_shared<PolicyTrainConfig>();
+  c->add_option("--demos", *demos, "Demonstration file (dreamchunk collect)")->required();
+  c->add_option("--out", *out, "Model file to write (kind 3)")->required();
+  c->add_option("--steps", cfg->steps, "Optimiser steps")->capture_default_str()->check(CLI::PositiveNumber);
+  c->add_option("--batch", cfg->batch, "Batch size")->capture_default_str()->check(CLI::PositiveNumber);
+  c->add_option("--lr", cfg->lr, "AdamW learning rate")->capture_default_str();
+  c->add_option("--hidden", cfg->hidden, "MLP width")->capture_default_str()->check(CLI::PositiveNumber);
+  c->add_option("--chunk", cfg->chunk, "Chunk length H (0: the task's)")->capture_default_str();
+  c->add_option("--seed", cfg->seed, "Seed")->capture_default_str();
+  c->add_option("--threads", cfg->threads, "libtorch threads")->capture_default_str();
+  c->add_option("--csv", *csv, "Loss curve CSV (default: OUT.loss.csv)");
+  c->add_option("--png", *png, "Loss curve PNG (default: OUT.loss.png)");
+  c->callback([=]() {
+    sim::DemoSet d;
+    std::string error;
+    if (!sim::read_demos(*demos, &d, &error)) {
+      std::fprintf(stderr, "dreamchunk train policy: %s\n", error.c_str());
+      throw CLI::RuntimeError(1);
+    }
+    const std::string c_csv = csv->empty() ? *out + ".loss.csv" : *csv;
+    const std::string c_png = png->empty() ? *out + ".loss.png" : *png;
+    PolicyTrainReport r;
+    if (!train_policy(d, *cfg, *out, c_csv, c_png, &r, &error)) {
+      std::fprintf(stderr, "dreamchunk train policy: %s\n", error.c_str());
+      throw CLI::RuntimeError(1);
+    }
+    std::printf("%s: flow policy trained in %.1f s, loss %.4f -> %.4f (val %.4f), %d train / %d val samples; wrote %s, %s, %s\n",
+                d.task.c_str(), r.seconds, r.first_loss, r.last_loss, r.val_loss, r.train_samples, r.val_samples,
+                out->c_str(), c_csv.c_str(), c_png.c_str());
+  });
+}
+
+}  // namespace train
+}  // namespace dc

@@ -1,0 +1,51 @@
+// Flow-matching chunk policy trainer (SPEC section 4) on demonstration files, exported
+// as a model file of kind 3 that sim_host/policy/flow_policy.hpp runs with the core's
+// kernels. Interpolant x_tau = (1 - tau) eps + tau A, velocity target A - eps,
+// tau ~ U[0, 1]; AdamW. Chunks are the next H recorded actions, the last one repeated
+// past the end of an episode.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <CLI/CLI.hpp>
+
+#include "demos/demo_file.hpp"
+
+namespace dc {
+namespace train {
+
+struct PolicyTrainConfig {
+  int chunk = 0;            // H; 0 = the task's chunk length
+  int hidden = 512;
+  int time_features = 16;
+  int steps = 4000;
+  int batch = 256;
+  double lr = 3e-4;
+  double weight_decay = 1e-2;
+  double val_fraction = 0.1;  // last episodes held out
+  bool successful_only = true;
+  std::uint64_t seed = 1;
+  int threads = 2;
+  int log_every = 50;
+  bool progress = true;
+};
+
+struct PolicyTrainReport {
+  double first_loss = 0.0;  // mean of the first logged rows
+  double last_loss = 0.0;
+  double val_loss = 0.0;    // final validation loss (same estimator)
+  int train_samples = 0;
+  int val_samples = 0;
+  double seconds = 0.0;
+};
+
+// Trains and writes `out_path`; curves to csv/png when not empty.
+bool train_policy(const sim::DemoSet& demos, const PolicyTrainConfig& config, const std::string& out_path,
+                  const std::string& csv, const std::string& png, PolicyTrainReport* report, std::string* error);
+
+void add_train_policy_command(CLI::App* train);
+
+}  // namespace train
+}  // namespace dc
