@@ -1,5 +1,6 @@
 add_subdirectory(platform)
 add_subdirectory(core)
+add_subdirectory(hal)
 if(NOT CMAKE_CROSSCOMPILING)
   add_subdirectory(sim_host)
 endif()

@@ -12,6 +12,9 @@ const char* status_name(Status s) {
     case Status::kDeviceFault: return "device_fault";
     case Status::kOutOfRange: return "out_of_range";
     case Status::kNotReady: return "not_ready";
+    case Status::kBufferTooSmall: return "buffer_too_small";
+    case Status::kBadArgument: return "bad_argument";
+    case Status::kIoError: return "io_error";
   }
   return "unknown_status";
 }

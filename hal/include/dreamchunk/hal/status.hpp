@@ -14,6 +14,9 @@ enum class Status : std::uint8_t {
   kDeviceFault,    // the device reported an error (overload, overheat, ...)
   kOutOfRange,     // a command outside the calibrated range was refused or clamped
   kNotReady,       // not initialised / disconnected
+  kBufferTooSmall, // a caller-provided buffer cannot hold the packet or the data
+  kBadArgument,    // an argument outside what the protocol can express (id, length, count)
+  kIoError,        // the serial port failed (open, configure, read or write)
 };
 
 const char* status_name(Status s);
