@@ -1,6 +1,7 @@
 add_subdirectory(platform)
 add_subdirectory(core)
 add_subdirectory(hal)
+add_subdirectory(boards)
 if(NOT CMAKE_CROSSCOMPILING)
   add_subdirectory(sim_host)
 endif()

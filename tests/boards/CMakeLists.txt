@@ -1,0 +1,5 @@
+# Board data: LeRobot calibration import (reads tests/data; not on bare metal, which has no files).
+if(NOT DC_BARE_METAL)
+  dc_add_doctest(NAME boards_lerobot_calibration SOURCES test_lerobot_calibration.cpp LIBS dc_boards dc_core)
+  target_compile_definitions(boards_lerobot_calibration PRIVATE DC_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data")
+endif()
