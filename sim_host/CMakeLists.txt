@@ -35,5 +35,7 @@ target_link_libraries(dc_sim PUBLIC dc_core dc_hal dc_boards dc_firmware dc_sim_
                       nlohmann_json::nlohmann_json)
 target_compile_definitions(dc_sim PUBLIC DC_MODELS_DIR="${CMAKE_CURRENT_SOURCE_DIR}/models")
 
+add_subdirectory(servo_emu)
+
 add_executable(dreamchunk cli/main.cpp)
-target_link_libraries(dreamchunk PRIVATE dc_sim CLI11::CLI11)
+target_link_libraries(dreamchunk PRIVATE dc_sim CLI11::CLI11 dc_servo_emu_command)

@@ -17,6 +17,7 @@
 #include "demos/demo_file.hpp"
 #include "run/episode.hpp"
 #include "run/plots.hpp"
+#include "servo_emu/servo_emu_command.hpp"
 #include "tasks/task.hpp"
 
 using namespace dc::sim;
@@ -237,6 +238,8 @@ int main(int argc, char** argv) {
     if (json) std::cout << out.dump() << std::endl;
     else std::printf("%s: %zu episodes (%d successful of %d) written to %s\n", task_name.c_str(), d.episodes.size(), successes, episodes, out_path.c_str());
   });
+
+  dc::sim::add_servo_emu_command(app);
 
   CLI11_PARSE(app, argc, argv);
   return 0;
