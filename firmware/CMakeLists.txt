@@ -19,3 +19,8 @@ target_include_directories(so101_footprint PRIVATE ${PROJECT_SOURCE_DIR}/tests/s
 target_compile_options(so101_footprint PRIVATE -fno-exceptions -fno-rtti)
 add_test(NAME so101_footprint COMMAND so101_footprint)
 set_tests_properties(so101_footprint PROPERTIES TIMEOUT 300 PASS_REGULAR_EXPRESSION "ticks acted")
+
+# SO-101 firmware for Linux boards over the real serial driver (firmware/so101_linux).
+if(CMAKE_SYSTEM_NAME STREQUAL "Linux")
+  add_subdirectory(so101_linux)
+endif()
