@@ -191,9 +191,9 @@ std::uint32_t percentile(std::uint32_t* v, int n, double p) {
 
 void print_bus_counters(const char* prefix, const fe::FeetechCounters& c) {
   std::printf("%s transactions=%u retries=%u failed=%u timeouts=%u bad_checksums=%u bad_lengths=%u "
-              "garbage_bytes=%u bad_replies=%u device_faults=%u io_errors=%u tx_bytes=%" PRIu64 " rx_bytes=%" PRIu64,
+              "garbage_bytes=%u bad_replies=%u device_faults=%u io_errors=%u late_bytes=%u tx_bytes=%" PRIu64 " rx_bytes=%" PRIu64,
               prefix, c.transactions, c.retries, c.failed, c.timeouts, c.bad_checksums, c.bad_lengths, c.garbage_bytes,
-              c.bad_replies, c.device_faults, c.io_errors, c.tx_bytes, c.rx_bytes);
+              c.bad_replies, c.device_faults, c.io_errors, c.late_bytes, c.tx_bytes, c.rx_bytes);
   for (int bit = 0; bit < 8; ++bit)
     if (c.fault_bits[bit] > 0) std::printf(" fault_%s=%u", fe::error_bit_name(bit), c.fault_bits[bit]);
 }

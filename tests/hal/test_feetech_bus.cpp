@@ -256,8 +256,9 @@ TEST_CASE("a lost reply is retried; a servo that never answers fails with kTimeo
   CHECK(bus.ping(4, &err) == Status::kTimeout);
   CHECK(bus.counters().failed == 1);
   CHECK(bus.counters().retries == 3);
-  // Three attempts, each waiting exactly its derived deadline.
-  CHECK(clock.t - t0 == 3u * bus.reply_timeout_us(6, 1, 6));
+  // Three attempts, each waiting exactly its derived deadline, then one margin of
+  // silence after each timeout (late replies are drained before a retry).
+  CHECK(clock.t - t0 == 3u * bus.reply_timeout_us(6, 1, 6) + 3u * cfg.timeout_margin_us);
 }
 
 TEST_CASE("sync read retries only the servos that did not answer") {

@@ -21,10 +21,24 @@ void FeetechBus::note_error_bits(std::uint8_t id, std::uint8_t error) {
     if (error & (1u << bit)) ++counters_.fault_bits[bit];
 }
 
+void FeetechBus::drain_late_replies() {
+  // A reply later than its deadline (a host stalled past the margin, a USB adapter
+  // holding bytes) must not be taken for the retry's: wait for one margin of silence.
+  std::size_t k = 0;
+  for (int i = 0; i < 8; ++i) {
+    if (uart_.read(rx_, sizeof rx_, config_.timeout_margin_us, &k) != Status::kOk) break;
+    counters_.late_bytes += static_cast<std::uint32_t>(k);
+    counters_.rx_bytes += k;
+  }
+}
+
 void FeetechBus::note_failure(Status s) {
   last_attempt_error_ = s;
   switch (s) {
-    case Status::kTimeout: ++counters_.timeouts; break;
+    case Status::kTimeout:
+      ++counters_.timeouts;
+      drain_late_replies();
+      break;
     case Status::kIoError: ++counters_.io_errors; break;
     default: break;  // checksum, length and reply errors are counted as they are parsed
   }

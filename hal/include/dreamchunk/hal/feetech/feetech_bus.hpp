@@ -7,7 +7,9 @@
 // low-latency mode). A failed transaction is retried a bounded number of times (sync
 // read retries only the servos that did not answer). A reply with error bits set is a
 // valid reply: its data is used, the bits are kept per servo and named, kDeviceFault is
-// returned, and it is not retried (an overload latches until a power cycle).
+// returned, and it is not retried (an overload latches until a power cycle). After a
+// timeout the bus waits for one margin of silence before the retry, so that a reply
+// arriving late is not taken for the retry's (STS packets carry no sequence number).
 // No heap: every buffer is a member sized for kMaxServos.
 #pragma once
 
@@ -46,6 +48,7 @@ struct FeetechCounters {
   std::uint32_t device_faults = 0;     // replies with error bits set
   std::uint32_t fault_bits[8] = {};    // per error bit (see error_bit_name)
   std::uint32_t io_errors = 0;
+  std::uint32_t late_bytes = 0;        // drained after a timeout, before the retry
   std::uint64_t tx_bytes = 0;
   std::uint64_t rx_bytes = 0;
 };
@@ -134,6 +137,7 @@ class FeetechBus final : public ServoBus {
   Status transact_one(std::uint8_t id, const std::uint8_t* packet, std::size_t n, int data_len, std::uint8_t* data);
   void note_error_bits(std::uint8_t id, std::uint8_t error);
   void note_failure(Status s);
+  void drain_late_replies();
 
   Uart& uart_;
   const Clock& clock_;
