@@ -1,5 +1,6 @@
 # Host-only tests of the simulation back end.
 add_subdirectory(servo)
+add_subdirectory(servo_emu)
 add_subdirectory(models)
 add_subdirectory(panda)
 add_subdirectory(sim)
