@@ -1,3 +1,12 @@
 # STS3215 bus emulator: conformance from the protocol description (no OS), the real
 # driver over the emulator's pty, and the SO-101 firmware closed loop over the pty.
 dc_add_doctest(NAME sim_servo_emu_conformance SOURCES test_servo_emulator.cpp LIBS dc_servo_emu)
+
+find_package(Threads REQUIRED)
+dc_add_doctest(NAME sim_feetech_over_pty SOURCES test_feetech_over_pty.cpp LIBS dc_servo_emu dc_hal_posix Threads::Threads
+               TIMEOUT 120)
+
+add_test(NAME sim_so101_firmware_over_pty
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/so101_over_pty.sh $<TARGET_FILE:dreamchunk> $<TARGET_FILE:dreamchunk-so101>
+          ${PROJECT_SOURCE_DIR}/tests/data/so101_lerobot_calibration.json)
+set_tests_properties(sim_so101_firmware_over_pty PROPERTIES TIMEOUT 300)
