@@ -357,3 +357,30 @@ TEST_CASE("reply deadlines follow the baud rate, packet sizes and return delay")
   fake.set_baud(115200);
   CHECK(bus.reply_timeout_us(8, 1, 8) == 695 + 695 + 500 + 1000);  // 80 bits at 115200 rounded up
 }
+
+TEST_CASE("a failing port is io_error, counted, and ends the transaction at once") {
+  struct BrokenUart final : Uart {
+    bool fail_write = false;
+    Status write(const std::uint8_t*, std::size_t) override { return fail_write ? Status::kIoError : Status::kOk; }
+    Status read(std::uint8_t*, std::size_t, std::uint32_t, std::size_t* got) override {
+      *got = 0;
+      return Status::kIoError;
+    }
+    void flush_input() override {}
+    Status set_baud(std::uint32_t) override { return Status::kOk; }
+    std::uint32_t baud() const override { return 1000000; }
+  };
+  FakeClock clock;  // never advances: only an immediate give-up terminates
+  BrokenUart uart;
+  FeetechBusConfig cfg;
+  cfg.max_retries = 1;
+  FeetechBus bus(uart, clock, cfg);
+  std::uint16_t pos[6];
+  CHECK(bus.read_positions(kIds, 6, pos) == Status::kIoError);
+  CHECK(bus.counters().io_errors == 2);
+  uart.fail_write = true;
+  const std::uint16_t goals[6] = {1, 2, 3, 4, 5, 6};
+  CHECK(bus.write_goal_positions(kIds, 6, goals) == Status::kIoError);
+  CHECK(bus.ping(1) == Status::kIoError);
+  CHECK(bus.counters().failed == 3);
+}

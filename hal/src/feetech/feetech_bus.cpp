@@ -66,11 +66,11 @@ Status FeetechBus::receive(const std::uint8_t* ids, int n, int data_len, std::ui
     if (now >= deadline) break;
     std::size_t k = 0;
     const Status r = uart_.read(rx_, sizeof rx_, static_cast<std::uint32_t>(deadline - now), &k);
-    if (r == Status::kIoError) {
-      io = r;
+    if (r == Status::kTimeout) continue;  // the deadline check ends the loop
+    if (r != Status::kOk) {
+      io = Status::kIoError;  // a port that fails or is not open: no reply can come
       break;
     }
-    if (r != Status::kOk) continue;  // the deadline check ends the loop
     counters_.rx_bytes += k;
     for (std::size_t b = 0; b < k; ++b) {
       parser_.feed(rx_[b]);
