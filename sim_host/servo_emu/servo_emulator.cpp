@@ -47,6 +47,11 @@ void ServoEmulator::init_servo(Servo& s, int index, bool duplicate) {
   s.regs[fe::reg::kReturnDelay] = static_cast<std::uint8_t>(std::min<std::uint32_t>(cfg_.return_delay_us / 2, 254));
   const int bi = fe::baud_index(cfg_.baud);
   s.regs[fe::reg::kBaudRate] = static_cast<std::uint8_t>(bi < 0 ? 0 : bi);
+  // A calibrated arm: LeRobot's calibration has written the homing offset to EEPROM.
+  if (cfg_.have_calibration && !duplicate) {
+    for (const auto& m : cfg_.calibration.motor)
+      if (m.id == id) fe::put_u16(s.regs + fe::reg::kHomingOffset, fe::encode_sign_magnitude(m.homing_offset, 11));
+  }
   std::memcpy(s.saved_eeprom, s.regs, sizeof s.saved_eeprom);
   // Power-on pose: the calibration pose (middle of the range) if the calibration is known,
   // else count 2048; the twin of a duplicate id sits 100 counts away.
@@ -135,25 +140,22 @@ void ServoEmulator::advance(std::uint64_t t_us) {
 
 void ServoEmulator::power_cycle() {
   ++counters_.power_cycles;
-  const EmuFaults f = cfg_.faults;
   for (Servo& s : servos_) {
+    // The link stays where it is; RAM comes back at its power-on values (torque off, the
+    // goal at the present position), EEPROM from what was saved, latched faults cleared.
     const double q = s.q;
     std::uint8_t eeprom[fe::kFirstRamAddress];
     std::memcpy(eeprom, s.saved_eeprom, sizeof eeprom);
-    const EmuServoStats stats = s.stats;
+    EmuServoStats stats = s.stats;
     init_servo(s, s.index, s.duplicate);
     std::memcpy(s.regs, eeprom, sizeof eeprom);
     std::memcpy(s.saved_eeprom, eeprom, sizeof eeprom);
-    s.stats = stats;
-    s.stats.goals_written = 0;  // the goal register is RAM: back to the present position
     s.q = q;
-    s.dq = 0.0;
-    rebuild_model(s);
-    s.stats.goals_written = stats.goals_written;
+    rebuild_model(s);  // goals_written is 0 here: the model holds the present position
+    s.stats = stats;
   }
   // A tripped overload does not trip again by itself after the power cycle.
   cfg_.faults.overload_id = 0;
-  (void)f;
 }
 
 bool ServoEmulator::answers(const Servo& s) const { return !s.vanished; }
