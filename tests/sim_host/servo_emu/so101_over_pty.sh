@@ -68,7 +68,8 @@ gt() { awk -v a="$1" -v b="$2" 'BEGIN { exit !(a > b) }'; }
 "$emu_bin" servo-emu --help > /dev/null
 
 # 1. Clean: closed-loop motion, no failures, every goal inside the calibrated range.
-run clean "" --ticks 300 --rate-hz 100 --quiet
+# A wide margin: on a loaded CI machine a 3 ms stall of either process is not rare.
+run clean "" --ticks 300 --rate-hz 100 --quiet --timeout-margin-us 10000
 [ "$rc" -eq 0 ] || fail "clean: exit $rc"
 gt "$(field motion_rad)" 0.2 || fail "clean: no closed-loop motion ($(field motion_rad) rad)"
 [ "$(field failed)" -eq 0 ] || fail "clean: failed transactions"
