@@ -62,7 +62,11 @@ run() {
 }
 
 field() { echo "$summary" | tr ' ' '\n' | sed -n "s/^$1=//p"; }
-stat() { jq -r "$1" "$tmp/$2.json"; }
+# The emulator's --stats JSON without jq: a top-level counter (the per-servo array cut
+# out first), and one field of every servo, smallest or largest.
+emu_stat() { sed 's/"servos":\[[^]]*\]//' "$tmp/$2.json" | grep -o "\"$1\":[0-9]*" | head -n 1 | cut -d: -f2; }
+servo_min() { grep -o "\"$1\":[0-9]*" "$tmp/$2.json" | cut -d: -f2 | sort -n | head -n 1; }
+servo_max() { grep -o "\"$1\":[0-9]*" "$tmp/$2.json" | cut -d: -f2 | sort -n | tail -n 1; }
 gt() { awk -v a="$1" -v b="$2" 'BEGIN { exit !(a > b) }'; }
 
 "$emu_bin" servo-emu --help > /dev/null
@@ -74,9 +78,9 @@ run clean "" --ticks 300 --rate-hz 100 --quiet --timeout-margin-us 10000
 gt "$(field motion_rad)" 0.2 || fail "clean: no closed-loop motion ($(field motion_rad) rad)"
 [ "$(field failed)" -eq 0 ] || fail "clean: failed transactions"
 gt "$(field acted)" 290 || fail "clean: the loop acted on $(field acted) ticks"
-[ "$(stat .out_of_calibration_goals clean)" -eq 0 ] || fail "clean: goals outside the calibrated range"
-[ "$(stat .out_of_limit_goals clean)" -eq 0 ] || fail "clean: goals outside the angle limits"
-[ "$(stat '[.servos[].goals_written] | min' clean)" -ge 290 ] || fail "clean: goals were not written every tick"
+[ "$(emu_stat out_of_calibration_goals clean)" -eq 0 ] || fail "clean: goals outside the calibrated range"
+[ "$(emu_stat out_of_limit_goals clean)" -eq 0 ] || fail "clean: goals outside the angle limits"
+[ "$(servo_min goals_written clean)" -ge 290 ] || fail "clean: goals were not written every tick"
 echo "clean:   motion $(field motion_rad) rad, clamped $(field clamped_commands), bus median $(field bus_us_median) us, retries $(field retries)"
 
 # 2. Dropped and corrupted replies: retried, named, counted; still closed loop, still in range.
@@ -86,16 +90,16 @@ gt "$(field retries)" 10 || fail "faulty: no retries"
 gt "$(field timeouts)" 0 || fail "faulty: no timeouts named"
 gt "$(field bad_checksums)" 0 || fail "faulty: no bad checksums named"
 gt "$(field motion_rad)" 0.2 || fail "faulty: no closed-loop motion"
-gt "$(stat .dropped_replies faulty)" 0 || fail "faulty: the emulator dropped nothing"
-gt "$(stat .corrupted_replies faulty)" 0 || fail "faulty: the emulator corrupted nothing"
-[ "$(stat .out_of_calibration_goals faulty)" -eq 0 ] || fail "faulty: goals outside the calibrated range"
+gt "$(emu_stat dropped_replies faulty)" 0 || fail "faulty: the emulator dropped nothing"
+gt "$(emu_stat corrupted_replies faulty)" 0 || fail "faulty: the emulator corrupted nothing"
+[ "$(emu_stat out_of_calibration_goals faulty)" -eq 0 ] || fail "faulty: goals outside the calibrated range"
 echo "faulty:  retries $(field retries), timeouts $(field timeouts), bad_checksums $(field bad_checksums), failed $(field failed), motion $(field motion_rad) rad"
 
 # 3. Overload: the latched error bit is named, the firmware stops (exit 3).
 run overload "--fault-overload 3@0.5" --ticks 300 --rate-hz 100 --quiet
 [ "$rc" -eq 3 ] || fail "overload: exit $rc, expected 3"
 grep -q 'device_fault servo=3 error=0x20 faults=overload' "$tmp/fw.out" || fail "overload: fault not named"
-[ "$(stat .out_of_calibration_goals overload)" -eq 0 ] || fail "overload: goals outside the calibrated range"
+[ "$(emu_stat out_of_calibration_goals overload)" -eq 0 ] || fail "overload: goals outside the calibrated range"
 echo "overload: $(grep device_fault "$tmp/fw.out")"
 
 # 4. A servo vanishes: bus lost (exit 4), the missing servo is named.
@@ -108,7 +112,7 @@ echo "vanish:  $(grep diagnose "$tmp/fw.out")"
 run duplicate "--fault-duplicate-id 2" --ticks 300 --rate-hz 100 --quiet
 [ "$rc" -eq 4 ] || fail "duplicate: exit $rc, expected 4"
 grep -q 'diagnose servo=2 joint=shoulder_lift status=bad_checksum' "$tmp/fw.out" || fail "duplicate: not named"
-[ "$(stat '[.servos[].goals_written] | max' duplicate)" -le 1 ] || fail "duplicate: the loop ran"
+[ "$(servo_max goals_written duplicate)" -le 1 ] || fail "duplicate: the loop ran"
 echo "duplicate: $(grep diagnose "$tmp/fw.out")"
 
 # 6. Bus cycle measurement at 1 Mbps: at least the 88 bytes, never faster than the wire.
