@@ -68,7 +68,8 @@ void PtyServer::serve(ServoEmulator& emu, const std::atomic<bool>& stop, std::at
     const std::uint64_t now = monotonic_us() - t0;
     emu.advance(now);
     due.clear();
-    const std::uint64_t next = emu.take_due(now, &due);
+    emu.take_due(now, &due);
+    const std::uint64_t next = emu.next_packet_end_us();
     std::size_t off = 0;
     while (off < due.size()) {
       const ssize_t w = ::write(master_, due.data() + off, due.size() - off);
@@ -78,7 +79,7 @@ void PtyServer::serve(ServoEmulator& emu, const std::atomic<bool>& stop, std::at
         break;
       }
     }
-    // Sleep until the next reply byte is due, input arrives, or 2 ms pass (physics).
+    // Sleep until the next reply packet is complete, input arrives, or 2 ms pass (physics).
     std::uint64_t wait_us = 2000;
     if (next != 0) wait_us = next > now ? next - now : 0;
     if (wait_us > 2000) wait_us = 2000;

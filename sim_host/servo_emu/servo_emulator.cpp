@@ -264,7 +264,7 @@ void ServoEmulator::reply(const std::vector<Servo*>& group, const std::uint8_t* 
   }
   for (std::size_t i = 0; i < size; ++i) {
     t += byte_us();
-    out_.push_back(OutByte{t, bytes[i]});
+    out_.push_back(OutByte{t, bytes[i], i + 1 == size});
   }
   counters_.tx_bytes += size;
   ++counters_.replies;
@@ -395,6 +395,12 @@ std::uint64_t ServoEmulator::take_due(std::uint64_t t_us, std::vector<std::uint8
     out_.pop_front();
   }
   return out_.empty() ? 0 : out_.front().t_us;
+}
+
+std::uint64_t ServoEmulator::next_packet_end_us() const {
+  for (const OutByte& b : out_)
+    if (b.packet_end) return b.t_us;
+  return out_.empty() ? 0 : out_.back().t_us;
 }
 
 std::vector<EmuServoStats> ServoEmulator::servo_stats() const {

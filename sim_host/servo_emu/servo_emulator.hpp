@@ -76,6 +76,7 @@ struct EmuCounters {
 struct OutByte {
   std::uint64_t t_us;  // the byte is complete on the wire at this time
   std::uint8_t value;
+  bool packet_end;     // the last byte of a status packet
 };
 
 class ServoEmulator {
@@ -90,6 +91,10 @@ class ServoEmulator {
   std::deque<OutByte>& output() { return out_; }
   // Pops every byte due at t_us into `bytes`; returns the time of the next one (or 0).
   std::uint64_t take_due(std::uint64_t t_us, std::vector<std::uint8_t>* bytes);
+  // When the next status packet is complete on the wire (0: nothing pending). The pty
+  // server releases whole packets then: never earlier than the wire, one wake-up per
+  // packet instead of one per byte.
+  std::uint64_t next_packet_end_us() const;
 
   // Power off and on: RAM to defaults, EEPROM from its saved copy, latched faults cleared.
   void power_cycle();
