@@ -14,7 +14,10 @@
 //
 //   dreamchunk-so101 --port /dev/ttyACM0 --calibration so101.json [--ticks 300] [--rate-hz 30]
 //   dreamchunk-so101 --port PTY --calibration FILE --measure 2000     (bus cycle figures)
+//   --realtime: SCHED_FIFO priority 50 and mlockall, as on a real board (needs the right).
 #include <errno.h>
+#include <sched.h>
+#include <sys/mman.h>
 #include <time.h>
 
 #include <algorithm>
@@ -63,13 +66,14 @@ struct Options {
   int measure = 0;
   bool quiet = false;
   bool configure = true;
+  bool realtime = false;
 };
 
 void usage() {
   std::fprintf(stderr,
                "usage: dreamchunk-so101 --port PATH --calibration FILE [--baud B] [--ticks N] [--rate-hz R]\n"
                "       [--candidates N] [--chunk H] [--horizon S] [--seed S] [--retries K] [--timeout-margin-us U]\n"
-               "       [--measure CYCLES] [--quiet] [--no-configure]\n");
+               "       [--measure CYCLES] [--quiet] [--no-configure] [--realtime]\n");
 }
 
 bool parse_args(int argc, char** argv, Options* o) {
@@ -79,6 +83,7 @@ bool parse_args(int argc, char** argv, Options* o) {
     const char* v = nullptr;
     if (std::strcmp(a, "--quiet") == 0) { o->quiet = true; continue; }
     if (std::strcmp(a, "--no-configure") == 0) { o->configure = false; continue; }
+    if (std::strcmp(a, "--realtime") == 0) { o->realtime = true; continue; }
     if (std::strcmp(a, "--help") == 0) return false;
     if ((v = value()) == nullptr) return false;
     if (std::strcmp(a, "--port") == 0) o->port = v;
@@ -269,6 +274,15 @@ int main(int argc, char** argv) {
   if (!parse_args(argc, argv, &o)) {
     usage();
     return kExitUsage;
+  }
+  if (o.realtime) {
+    // What a Linux board runs the tick with: a real-time priority above everything that
+    // is not a kernel thread, and no page faults on the hot path.
+    sched_param sp{};
+    sp.sched_priority = 50;
+    const bool fifo = sched_setscheduler(0, SCHED_FIFO, &sp) == 0;
+    const bool locked = mlockall(MCL_CURRENT | MCL_FUTURE) == 0;
+    std::printf("realtime SCHED_FIFO=%s mlockall=%s\n", fifo ? "ok" : std::strerror(errno), locked ? "ok" : "failed");
   }
   // ---- calibration
   std::FILE* f = std::fopen(o.calibration, "rb");

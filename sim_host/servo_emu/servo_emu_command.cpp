@@ -1,6 +1,9 @@
 #include "servo_emu/servo_emu_command.hpp"
 
+#include <errno.h>
+#include <sched.h>
 #include <signal.h>
+#include <string.h>
 
 #include <atomic>
 #include <cstdio>
@@ -40,6 +43,7 @@ bool parse_id_at(const std::string& text, int* id, double* at_s) {
 struct Options {
   EmuConfig cfg;
   bool no_pace = false;
+  bool realtime = false;
   std::string overload, vanish, calibration, stats;
 };
 
@@ -67,6 +71,12 @@ int run(Options& o) {
       return 2;
     }
     c.have_calibration = true;
+  }
+  if (o.realtime) {
+    sched_param sp{};
+    sp.sched_priority = 50;
+    if (sched_setscheduler(0, SCHED_FIFO, &sp) != 0)
+      std::cerr << "servo-emu: --realtime: " << strerror(errno) << " (running without)\n";
   }
   ServoEmulator emu(c);
   PtyServer pty;
@@ -128,6 +138,7 @@ void add_servo_emu_command(CLI::App& app) {
                   "LeRobot calibration JSON: count goals outside its ranges; power on at the ranges' middles");
   cmd->add_option("--stats", o->stats, "Write the emulator's counters as JSON to FILE on exit");
   cmd->add_option("--seed", c.seed, "Seed of the fault injection")->capture_default_str();
+  cmd->add_flag("--realtime", o->realtime, "Serve at SCHED_FIFO priority 50 (for timing measurements; needs the right)");
   cmd->callback([o]() {
     const int rc = run(*o);
     if (rc != 0) std::exit(rc);
