@@ -20,6 +20,7 @@
 #include "demos/demo_file.hpp"
 #include "run/episode.hpp"
 #include "run/plots.hpp"
+#include "servo_emu/servo_emu_command.hpp"
 #include "tasks/task.hpp"
 #ifdef DC_HAVE_TORCH
 #include "train/train_cli.hpp"
@@ -256,6 +257,7 @@ int main(int argc, char** argv) {
     else std::printf("%s: %zu episodes (%d successful of %d) written to %s\n", task_name.c_str(), d.episodes.size(), successes, episodes, out_path.c_str());
   });
 
+  dc::sim::add_servo_emu_command(app);
 #ifdef DC_HAVE_TORCH
   dc::train::add_train_commands(app);
 #endif
