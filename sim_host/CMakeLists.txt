@@ -31,11 +31,14 @@ add_library(dc_sim STATIC
   run/plots.cpp
   demos/demo_file.cpp
   policy/flow_policy.cpp
+  run/eval.cpp
+  train/export.cpp  # torch-free: model files are read by eval too
 )
 target_include_directories(dc_sim PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(dc_sim PUBLIC dc_core dc_hal dc_boards dc_firmware dc_sim_servo dc_sim_panda mujoco::mujoco
                       nlohmann_json::nlohmann_json)
-target_compile_definitions(dc_sim PUBLIC DC_MODELS_DIR="${CMAKE_CURRENT_SOURCE_DIR}/models")
+target_compile_definitions(dc_sim PUBLIC DC_MODELS_DIR="${CMAKE_CURRENT_SOURCE_DIR}/models"
+                                          DC_SHIPPED_MODELS_DIR="${PROJECT_SOURCE_DIR}/models")
 
 add_subdirectory(servo_emu)
 

@@ -19,6 +19,7 @@
 
 #include "demos/demo_file.hpp"
 #include "run/episode.hpp"
+#include "run/eval.hpp"
 #include "run/plots.hpp"
 #include "servo_emu/servo_emu_command.hpp"
 #include "tasks/task.hpp"
@@ -255,6 +256,77 @@ int main(int argc, char** argv) {
     out["out"] = out_path;
     if (json) std::cout << out.dump() << std::endl;
     else std::printf("%s: %zu episodes (%d successful of %d) written to %s\n", task_name.c_str(), d.episodes.size(), successes, episodes, out_path.c_str());
+  });
+
+  // eval
+  CLI::App* ev = app.add_subcommand("eval", "Run a task through the firmware tick with DREAM-Chunk, Random Switch or naive open loop");
+  EvalConfig ec;
+  std::string ev_task, ev_method = "dreamchunk", ev_wm = "lewm", ev_models = DC_SHIPPED_MODELS_DIR;
+  bool ev_json = false;
+  ev->add_option("--task", ev_task, "Task name (see `dreamchunk tasks`)")->required();
+  ev->add_option("--method", ev_method, "naive | dreamchunk | random-switch")->capture_default_str();
+  ev->add_option("--n", ec.candidates, "Candidates N (naive: 1)")->capture_default_str()->check(CLI::Range(1, 32));
+  ev->add_option("--horizon", ec.horizon, "Execution horizon s (default: the task's)");
+  ev->add_option("--delay", ec.delay, "Inference delay d, ticks")->capture_default_str()->check(CLI::NonNegativeNumber);
+  ev->add_option("--sigma", ec.stochasticity.sigma, "Executed-action noise, normalised action units")->capture_default_str()->check(CLI::NonNegativeNumber);
+  ev->add_option("--backlash-deg", ec.stochasticity.backlash_deg, "Servo gearbox backlash (deg)")->capture_default_str()->check(CLI::NonNegativeNumber);
+  ev->add_option("--perturbation", ec.stochasticity.perturbation, "Scale of the task's perturbation")->capture_default_str()->check(CLI::NonNegativeNumber);
+  ev->add_option("--wm", ev_wm, "World model: rssm | lewm | ebjepa (MODELS/TASK/WM.dcm)")->capture_default_str();
+  ev->add_option("--models", ev_models, "Folder of the shipped models")->capture_default_str();
+  ev->add_option("--policy-file", ec.policy_file, "Policy model file (default MODELS/TASK/policy.dcm)");
+  ev->add_option("--wm-file", ec.wm_file, "World model file (default MODELS/TASK/WM.dcm)");
+  ev->add_option("--episodes", ec.episodes, "Episodes")->capture_default_str()->check(CLI::PositiveNumber);
+  ev->add_option("--seed", ec.seed, "Seed; same seed, same result")->capture_default_str();
+  ev->add_option("--jobs", ec.jobs, "Worker threads (results do not depend on it)")->capture_default_str()->check(CLI::PositiveNumber);
+  ev->add_flag("--json", ev_json, "Print one JSON object");
+  ev->callback([&]() {
+    if (!known_task(ev_task)) throw CLI::ValidationError("--task", "unknown task " + ev_task);
+    if (!parse_eval_method(ev_method, &ec.method)) throw CLI::ValidationError("--method", "naive | dreamchunk | random-switch");
+    if (ev_wm != "rssm" && ev_wm != "lewm" && ev_wm != "ebjepa") throw CLI::ValidationError("--wm", "rssm | lewm | ebjepa");
+    if (ec.policy_file.empty()) ec.policy_file = ev_models + "/" + ev_task + "/policy.dcm";
+    if (ec.wm_file.empty()) ec.wm_file = ev_models + "/" + ev_task + "/" + ev_wm + ".dcm";
+    EvalResult r;
+    std::string error;
+    if (!run_eval(ev_task, ec, &r, &error)) {
+      std::fprintf(stderr, "dreamchunk eval: %s\n", error.c_str());
+      throw CLI::RuntimeError(1);
+    }
+    // Timings go to stderr: the JSON is the same for the same seed, byte for byte.
+    std::fprintf(stderr, "per tick: encode %.1f us, rollout + match %.1f us (match alone %.2f us), %.1f predictor steps; policy sample %.2f ms per cycle\n",
+                 r.encode_us, r.rollout_match_us, r.match_us, r.predictor_steps, r.policy_ms);
+    nlohmann::json out;
+    out["task"] = ev_task;
+    out["method"] = ev_method;
+    out["n"] = r.candidates;
+    out["horizon"] = r.horizon;
+    out["delay"] = ec.delay;
+    out["sigma"] = ec.stochasticity.sigma;
+    out["backlash_deg"] = ec.stochasticity.backlash_deg;
+    out["perturbation"] = ec.stochasticity.perturbation;
+    out["wm"] = ev_wm;
+    out["episodes"] = r.episodes;
+    out["seed"] = ec.seed;
+    out["successes"] = r.successes;
+    out["success_rate"] = static_cast<double>(r.successes) / r.episodes;
+    out["ci_low"] = r.ci.low;
+    out["ci_high"] = r.ci.high;
+    out["nearest_dream_distance"] = r.nearest_dream_distance;
+    out["switch_rate"] = r.switch_rate;
+    out["late_rate"] = r.late_rate;
+    out["hold_rate"] = r.hold_rate;
+    out["predictor_steps_per_tick"] = r.predictor_steps;
+    out["rejected_batches"] = r.rejected_batches;
+    out["mean_steps"] = r.mean_steps;
+    out["failures"] = r.failures;
+    if (ev_json) {
+      std::cout << out.dump() << std::endl;
+    } else {
+      std::printf("%s, %s N=%d s=%d d=%d (%s): success %d/%d = %.3f (95%% CI %.3f-%.3f), nearest dream %.3f, switch rate %.3f\n",
+                  ev_task.c_str(), ev_method.c_str(), r.candidates, r.horizon, ec.delay, ev_wm.c_str(), r.successes,
+                  r.episodes, static_cast<double>(r.successes) / r.episodes, r.ci.low, r.ci.high,
+                  r.nearest_dream_distance, r.switch_rate);
+      for (const auto& f : r.failures) std::printf("  failed: %s x %d\n", f.first.c_str(), f.second);
+    }
   });
 
   dc::sim::add_servo_emu_command(app);

@@ -12,7 +12,6 @@ endforeach()
 
 add_library(dc_train STATIC
   train_cli.cpp
-  export.cpp
   loss_curve.cpp
   policy_train.cpp
 )

@@ -27,7 +27,7 @@ struct PolicyTrainConfig {
   double val_fraction = 0.1;  // last episodes held out
   bool successful_only = true;
   std::uint64_t seed = 1;
-  int threads = 2;
+  int threads = 1;  // more fight each other on a loaded 2-core machine (7x slower measured)
   int log_every = 50;
   bool progress = true;
 };

@@ -1,0 +1,297 @@
+#include "run/eval.hpp"
+
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <memory>
+#include <mutex>
+#include <thread>
+#include <vector>
+
+#include "dreamchunk/capacity.hpp"
+#include "dreamchunk/error.hpp"
+#include "dreamchunk/execution_cycle.hpp"
+#include "dreamchunk/jepa_model.hpp"
+#include "dreamchunk/latent_matcher.hpp"
+#include "dreamchunk/rssm_model.hpp"
+#include "policy/flow_policy.hpp"
+#include "train/export.hpp"
+
+namespace dc {
+namespace sim {
+namespace {
+
+// Host capacities: every task (Panda 7 joints, obs <= 32) and the paper-size models.
+using EvalCaps = Capacity<32, 32, 8, 32, 768, 2048>;
+using Clock = std::chrono::steady_clock;
+
+double us_since(Clock::time_point t0) { return std::chrono::duration<double, std::micro>(Clock::now() - t0).count(); }
+
+// splitmix64: independent episode seeds (as the sim command).
+std::uint64_t mix(std::uint64_t seed, std::uint64_t index) {
+  std::uint64_t z = seed * 0x9E3779B97F4A7C15ULL + index + 1;
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
+  return z ^ (z >> 31);
+}
+
+struct Totals {
+  int successes = 0, steps = 0;
+  std::map<std::string, int> failures;
+  double coverage_sum = 0.0;
+  long coverage_ticks = 0, switches = 0, late = 0, holds = 0, ticks = 0, predictor_steps = 0, cycles = 0, rejected = 0;
+  double encode_us = 0.0, end_us = 0.0, policy_ms = 0.0;
+  void add(const Totals& o) {
+    successes += o.successes;
+    steps += o.steps;
+    for (const auto& f : o.failures) failures[f.first] += f.second;
+    coverage_sum += o.coverage_sum;
+    coverage_ticks += o.coverage_ticks;
+    switches += o.switches;
+    late += o.late;
+    holds += o.holds;
+    ticks += o.ticks;
+    predictor_steps += o.predictor_steps;
+    cycles += o.cycles;
+    rejected += o.rejected;
+    encode_us += o.encode_us;
+    end_us += o.end_us;
+    policy_ms += o.policy_ms;
+  }
+};
+
+// The firmware's action source on a robot running DREAM-Chunk: the execution cycle, fed
+// by the policy with a delay of d ticks.
+template <class Model>
+class CycleSource : public firmware::ActionSource {
+ public:
+  using Cycle = ExecutionCycle<EvalCaps, Model>;
+  CycleSource(Model* model, policy::FlowPolicy* pol) : model_(model), policy_(pol), cycle_(std::make_unique<Cycle>()) {}
+
+  Error start(const CycleConfig& c, std::uint64_t policy_seed) {
+    config_ = c;
+    rng_.reseed(policy_seed);
+    pending_ = false;
+    tick_ = 0;
+    chunks_.assign(static_cast<std::size_t>(c.candidates * c.chunk_length * model_->action_dim()), 0.0f);
+    return cycle_->configure(c, model_);
+  }
+
+  bool act(const float* obs, int, float* action, int action_dim) override {
+    Clock::time_point t0 = Clock::now();
+    cycle_->begin_tick(obs);
+    totals_.encode_us += us_since(t0);
+    if (cycle_->request_pending() && !pending_) {
+      const Clock::time_point p0 = Clock::now();
+      policy_->sample(cycle_->request().obs, config_.candidates, rng_, chunks_.data());
+      totals_.policy_ms += us_since(p0) / 1000.0;
+      ++totals_.cycles;
+      pending_ = true;
+      due_ = tick_ + static_cast<std::uint32_t>(config_.inference_delay);
+      pending_cycle_ = cycle_->request().cycle;
+    }
+    if (pending_ && tick_ >= due_) {
+      // A refused batch (non-finite chunks, ...) is counted by the cycle, which holds.
+      cycle_->submit(pending_cycle_, chunks_.data(), static_cast<int>(chunks_.size()));
+      pending_ = false;
+    }
+    t0 = Clock::now();
+    const TickTelemetry& t = cycle_->end_tick();
+    totals_.end_us += us_since(t0);
+    totals_.predictor_steps += t.predictor_steps;
+    ++totals_.ticks;
+    ++tick_;
+    const float* a = cycle_->action();
+    if (a == nullptr) return false;
+    for (int i = 0; i < action_dim; ++i) action[i] = a[i];
+    return true;
+  }
+
+  // Folds this episode's cycle counters into the totals.
+  void finish_episode() {
+    const CycleCounters& c = cycle_->counters();
+    totals_.coverage_sum += c.coverage_sum;
+    totals_.coverage_ticks += c.coverage_ticks;
+    totals_.switches += c.switches;
+    totals_.late += c.late_ticks;
+    totals_.holds += c.hold_ticks;
+    totals_.rejected += c.rejected_batches;
+  }
+
+  Totals totals_;
+
+ private:
+  Model* model_;
+  policy::FlowPolicy* policy_;
+  std::unique_ptr<Cycle> cycle_;
+  CycleConfig config_;
+  Pcg32 rng_;
+  std::vector<float> chunks_;
+  bool pending_ = false;
+  std::uint32_t due_ = 0, pending_cycle_ = 0, tick_ = 0;
+};
+
+template <class Model>
+bool run_all(const std::string& task_name, const EvalConfig& cfg, const ModelView& wm_view, const ModelView& pol_view,
+             const CycleConfig& cycle_config, Totals* totals, double* match_us, std::string* error) {
+  std::atomic<int> next{0}, done{0}, successes{0};
+  std::mutex mutex;
+  std::string first_error;
+  auto worker = [&](Totals* out) {
+    auto model = std::make_unique<Model>();
+    policy::FlowPolicy pol;
+    std::unique_ptr<SimTask> task = make_task(task_name);
+    Error e = model->bind(wm_view);
+    if (e == Error::kOk) e = pol.bind(pol_view);
+    if (e != Error::kOk || !task) {
+      std::lock_guard<std::mutex> lock(mutex);
+      first_error = std::string("cannot bind models: ") + error_name(e);
+      return;
+    }
+    CycleSource<Model> source(model.get(), &pol);
+    for (int i = next++; i < cfg.episodes; i = next++) {
+      const std::uint64_t seed = mix(cfg.seed, static_cast<std::uint64_t>(i));
+      CycleConfig c = cycle_config;
+      c.seed = mix(seed, 1);  // the Random Switch generator
+      const Error ce = source.start(c, mix(seed, 2));
+      if (ce != Error::kOk) {
+        std::lock_guard<std::mutex> lock(mutex);
+        first_error = std::string("cycle configuration: ") + error_name(ce);
+        return;
+      }
+      task->reset(seed, cfg.stochasticity);
+      const TaskSpec& spec = task->spec();
+      int steps = 0;
+      TaskStatus s;
+      for (int t = 0; t < spec.episode_steps; ++t) {
+        task->control_tick(source);
+        task->advance();
+        ++steps;
+        s = task->status();
+        if (s.success || s.failed) break;
+      }
+      source.finish_episode();
+      source.totals_.steps += steps;
+      if (s.success) {
+        ++source.totals_.successes;
+        ++successes;
+      } else {
+        ++source.totals_.failures[s.failed ? s.failure : "timeout"];
+      }
+      const int d = ++done;
+      if (cfg.progress) {
+        std::lock_guard<std::mutex> lock(mutex);
+        std::fprintf(stderr, "\reval %s %s N=%d: %d/%d episodes, success %d   ", task_name.c_str(),
+                     eval_method_name(cfg.method), cycle_config.candidates, d, cfg.episodes, successes.load());
+        if (d == cfg.episodes) std::fprintf(stderr, "\n");
+      }
+    }
+    *out = source.totals_;
+  };
+  const int jobs = std::max(1, std::min(cfg.jobs, cfg.episodes));
+  std::vector<Totals> parts(static_cast<std::size_t>(jobs));
+  std::vector<std::thread> threads;
+  for (int j = 0; j < jobs; ++j) threads.emplace_back(worker, &parts[static_cast<std::size_t>(j)]);
+  for (std::thread& t : threads) t.join();
+  if (!first_error.empty()) {
+    *error = first_error;
+    return false;
+  }
+  for (const Totals& p : parts) totals->add(p);
+  // One match over the N dreams of a phase, alone: the matcher's share of end_tick.
+  {
+    const int n = cycle_config.candidates, dim = 256;
+    std::vector<float> z(static_cast<std::size_t>(dim), 0.5f), col(static_cast<std::size_t>(n * dim));
+    for (std::size_t i = 0; i < col.size(); ++i) col[i] = static_cast<float>(i % 17) * 0.1f;
+    Pcg32 rng(1);
+    const int reps = 2000;
+    int sink = 0;
+    const Clock::time_point t0 = Clock::now();
+    for (int r = 0; r < reps; ++r) sink += match_latent(z.data(), col.data(), dim, n, dim, cycle_config.selection, rng).chosen;
+    *match_us = us_since(t0) / reps + 0.0 * sink;
+  }
+  return true;
+}
+
+}  // namespace
+
+const char* eval_method_name(EvalMethod m) {
+  switch (m) {
+    case EvalMethod::kNaive: return "naive";
+    case EvalMethod::kDreamChunk: return "dreamchunk";
+    case EvalMethod::kRandomSwitch: return "random-switch";
+  }
+  return "?";
+}
+
+bool parse_eval_method(const std::string& s, EvalMethod* out) {
+  if (s == "naive") *out = EvalMethod::kNaive;
+  else if (s == "dreamchunk") *out = EvalMethod::kDreamChunk;
+  else if (s == "random-switch") *out = EvalMethod::kRandomSwitch;
+  else return false;
+  return true;
+}
+
+bool run_eval(const std::string& task_name, const EvalConfig& cfg, EvalResult* result, std::string* error) {
+  std::unique_ptr<SimTask> probe = make_task(task_name);
+  if (!probe) {
+    *error = "unknown task " + task_name;
+    return false;
+  }
+  const TaskSpec spec = probe->spec();
+  train::LoadedModel wm, pol;
+  if (!train::load_model_file(cfg.wm_file, &wm, error) || !train::load_model_file(cfg.policy_file, &pol, error)) return false;
+  if (pol.view.kind != ModelKind::kFlowPolicy) {
+    *error = cfg.policy_file + ": not a flow policy (wrong_model_kind)";
+    return false;
+  }
+  const int pol_obs = static_cast<int>(pol.view.dims[kDimObs]), pol_act = static_cast<int>(pol.view.dims[kDimAction]);
+  const int pol_chunk = static_cast<int>(pol.view.dims[kDimChunk]);
+  if (pol_obs != spec.obs_dim || pol_act != spec.action_dim ||
+      static_cast<int>(wm.view.dims[kDimObs]) != spec.obs_dim ||
+      static_cast<int>(wm.view.dims[kDimAction]) != spec.action_dim) {
+    *error = "model dimensions do not match task " + task_name + " (bad_dimensions)";
+    return false;
+  }
+  CycleConfig c;
+  c.candidates = cfg.method == EvalMethod::kNaive ? 1 : cfg.candidates;
+  c.chunk_length = pol_chunk;
+  c.execution_horizon = cfg.horizon > 0 ? cfg.horizon : std::min(spec.execution_horizon, pol_chunk);
+  c.inference_delay = cfg.delay;
+  c.selection = cfg.method == EvalMethod::kRandomSwitch ? Selection::kRandomSwitch : Selection::kNearestL2;
+  Totals totals;
+  double match_us = 0.0;
+  bool ok = false;
+  if (wm.view.kind == ModelKind::kJepa)
+    ok = run_all<JepaModel<EvalCaps>>(task_name, cfg, wm.view, pol.view, c, &totals, &match_us, error);
+  else if (wm.view.kind == ModelKind::kRssm)
+    ok = run_all<RssmModel<EvalCaps>>(task_name, cfg, wm.view, pol.view, c, &totals, &match_us, error);
+  else
+    *error = cfg.wm_file + ": not a world model (wrong_model_kind)";
+  if (!ok) return false;
+  EvalResult& r = *result;
+  r = EvalResult{};
+  r.episodes = cfg.episodes;
+  r.successes = totals.successes;
+  r.ci = wilson95(totals.successes, cfg.episodes);
+  r.mean_steps = static_cast<double>(totals.steps) / cfg.episodes;
+  r.failures = totals.failures;
+  const double ticks = static_cast<double>(std::max<long>(1, totals.ticks));
+  r.nearest_dream_distance = totals.coverage_ticks ? totals.coverage_sum / static_cast<double>(totals.coverage_ticks) : 0.0;
+  r.switch_rate = totals.coverage_ticks ? static_cast<double>(totals.switches) / static_cast<double>(totals.coverage_ticks) : 0.0;
+  r.late_rate = static_cast<double>(totals.late) / ticks;
+  r.hold_rate = static_cast<double>(totals.holds) / ticks;
+  r.encode_us = totals.encode_us / ticks;
+  r.rollout_match_us = totals.end_us / ticks;
+  r.match_us = match_us;
+  r.predictor_steps = static_cast<double>(totals.predictor_steps) / ticks;
+  r.policy_ms = totals.cycles ? totals.policy_ms / static_cast<double>(totals.cycles) : 0.0;
+  r.rejected_batches = static_cast<int>(totals.rejected);
+  r.horizon = c.execution_horizon;
+  r.candidates = c.candidates;
+  return true;
+}
+
+}  // namespace sim
+}  // namespace dc
