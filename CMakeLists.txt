@@ -23,6 +23,13 @@ add_compile_options(-Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wno-sign-con
 include(cmake/DcTargets.cmake)
 if(NOT CMAKE_CROSSCOMPILING)
   include(cmake/DcMujoco.cmake)
+  # libtorch (training tools and their tests): optional, never linked by the core.
+  if(DC_WITH_TORCH)
+    find_package(Torch QUIET)
+    if(NOT Torch_FOUND)
+      message(STATUS "libtorch not found: `dreamchunk train` is not built (apt-get install libtorch-dev)")
+    endif()
+  endif()
 endif()
 
 enable_testing()

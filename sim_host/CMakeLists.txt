@@ -46,13 +46,9 @@ add_executable(dreamchunk cli/main.cpp)
 target_link_libraries(dreamchunk PRIVATE dc_sim CLI11::CLI11 dc_servo_emu_command)
 
 # Training tools on libtorch (Debian libtorch-dev): optional, the core never links it.
-if(DC_WITH_TORCH)
-  find_package(Torch QUIET)
-  if(Torch_FOUND)
-    add_subdirectory(train)
-    target_link_libraries(dreamchunk PRIVATE dc_train)
-    target_compile_definitions(dreamchunk PRIVATE DC_HAVE_TORCH=1)
-  else()
-    message(STATUS "libtorch not found: `dreamchunk train` is not built (apt-get install libtorch-dev)")
-  endif()
+# Torch_FOUND comes from the top level (found once, for these tools and their tests).
+if(DC_WITH_TORCH AND Torch_FOUND)
+  add_subdirectory(train)
+  target_link_libraries(dreamchunk PRIVATE dc_train)
+  target_compile_definitions(dreamchunk PRIVATE DC_HAVE_TORCH=1)
 endif()

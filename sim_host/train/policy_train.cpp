@@ -12,10 +12,13 @@
 
 #include <nlohmann/json.hpp>
 
+#include "dreamchunk/error.hpp"
 #include "dreamchunk/model_format.hpp"
+#include "policy/flow_policy.hpp"
 #include "tasks/task.hpp"
 #include "train/export.hpp"
 #include "train/loss_curve.hpp"
+#include "train/train_cli.hpp"
 
 namespace dc {
 namespace train {
@@ -249,7 +252,42 @@ bool train_policy(const sim::DemoSet& demos, const PolicyTrainConfig& cfg, const
                     {"euler_steps", 5}, {"successful_only", cfg.successful_only}, {"val_fraction", cfg.val_fraction}};
   meta["result"] = {{"train_loss", report->last_loss}, {"val_loss", report->val_loss}, {"train_samples", n_train},
                     {"val_samples", n_val_rows}};
-  return export_model_file(out_path, ModelKind::kFlowPolicy, dims, kRmsEps, 1e-5f, fill, meta.dump(), error);
+  if (!export_model_file(out_path, ModelKind::kFlowPolicy, dims, kRmsEps, 1e-5f, fill, meta.dump(), error)) return false;
+
+  // Training and runtime agree: the exported file, run by the core's kernels, gives the
+  // velocity libtorch gives, on validation rows at a few flow times.
+  LoadedModel loaded;
+  if (!load_model_file(out_path, &loaded, error)) return false;
+  policy::FlowPolicy pol;
+  const Error be = pol.bind(loaded.view);
+  if (be != Error::kOk) {
+    *error = std::string("exported policy does not bind: ") + error_name(be);
+    return false;
+  }
+  const int64_t rows = std::min<int64_t>(8, n_val_rows);
+  const torch::Tensor o = val.obs.slice(0, 0, rows), x = val.chunks.slice(0, 0, rows);
+  double max_diff = 0.0, max_v = 0.0;
+  for (const float tau : {0.0f, 0.4f, 0.8f}) {
+    torch::NoGradGuard ng;
+    const torch::Tensor tt = torch::full({rows}, tau);
+    const torch::Tensor v = net->forward(torch::cat({o, x, time_features(tt, tf)}, 1)).contiguous();
+    std::vector<float> vc(static_cast<std::size_t>(rows * chunk * A));
+    const torch::Tensor oc = o.contiguous(), xc = x.contiguous();
+    for (int64_t r = 0; r < rows; ++r)
+      pol.velocity(oc.data_ptr<float>() + r * O, xc.data_ptr<float>() + r * chunk * A, tau, 1,
+                   vc.data() + static_cast<std::size_t>(r * chunk * A));
+    const float* vt = v.data_ptr<float>();
+    for (std::size_t i = 0; i < vc.size(); ++i) {
+      max_diff = std::max(max_diff, static_cast<double>(std::fabs(vc[i] - vt[i])));
+      max_v = std::max(max_v, static_cast<double>(std::fabs(vt[i])));
+    }
+  }
+  report->export_max_abs_diff = max_diff;
+  if (!(max_diff <= 1e-4 * std::max(1.0, max_v))) {
+    *error = "exported policy disagrees with the trained one (max |dv| " + std::to_string(max_diff) + ")";
+    return false;
+  }
+  return true;
 }
 
 void add_train_policy_command(CLI::App* train) {
@@ -284,9 +322,10 @@ void add_train_policy_command(CLI::App* train) {
       std::fprintf(stderr, "dreamchunk train policy: %s\n", error.c_str());
       throw CLI::RuntimeError(1);
     }
-    std::printf("%s: flow policy trained in %.1f s, loss %.4f -> %.4f (val %.4f), %d train / %d val samples; wrote %s, %s, %s\n",
+    std::printf("%s: flow policy trained in %.1f s, loss %.4f -> %.4f (val %.4f), %d train / %d val samples; "
+                "core kernels vs libtorch max |dv| %.2g; wrote %s, %s, %s\n",
                 d.task.c_str(), r.seconds, r.first_loss, r.last_loss, r.val_loss, r.train_samples, r.val_samples,
-                out->c_str(), c_csv.c_str(), c_png.c_str());
+                r.export_max_abs_diff, out->c_str(), c_csv.c_str(), c_png.c_str());
   });
 }
 

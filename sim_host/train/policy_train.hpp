@@ -9,8 +9,6 @@
 #include <string>
 #include <vector>
 
-#include <CLI/CLI.hpp>
-
 #include "demos/demo_file.hpp"
 
 namespace dc {
@@ -39,13 +37,12 @@ struct PolicyTrainReport {
   int train_samples = 0;
   int val_samples = 0;
   double seconds = 0.0;
+  double export_max_abs_diff = 0.0;  // core kernels vs libtorch on held-out rows
 };
 
 // Trains and writes `out_path`; curves to csv/png when not empty.
 bool train_policy(const sim::DemoSet& demos, const PolicyTrainConfig& config, const std::string& out_path,
                   const std::string& csv, const std::string& png, PolicyTrainReport* report, std::string* error);
-
-void add_train_policy_command(CLI::App* train);
 
 }  // namespace train
 }  // namespace dc

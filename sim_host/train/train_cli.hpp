@@ -7,6 +7,8 @@ namespace dc {
 namespace train {
 
 void add_train_commands(CLI::App& app);
+// One per trainer, registered on the `train` subcommand.
+void add_train_policy_command(CLI::App* train);
 
 }  // namespace train
 }  // namespace dc
