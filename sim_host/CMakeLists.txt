@@ -32,6 +32,7 @@ add_library(dc_sim STATIC
   demos/demo_file.cpp
   policy/flow_policy.cpp
   run/eval.cpp
+  run/demo.cpp
   train/export.cpp  # torch-free: model files are read by eval too
 )
 target_include_directories(dc_sim PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})

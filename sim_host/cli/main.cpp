@@ -19,6 +19,7 @@
 
 #include "demos/demo_file.hpp"
 #include "run/episode.hpp"
+#include "run/demo.hpp"
 #include "run/eval.hpp"
 #include "run/plots.hpp"
 #include "servo_emu/servo_emu_command.hpp"
@@ -327,6 +328,21 @@ int main(int argc, char** argv) {
                   r.nearest_dream_distance, r.switch_rate);
       for (const auto& f : r.failures) std::printf("  failed: %s x %d\n", f.first.c_str(), f.second);
     }
+  });
+
+  // demo (the README's first command)
+  CLI::App* dm = app.add_subcommand("demo", "DREAM-Chunk vs Random Switch vs naive open loop on the SO-101 insertion task (shipped models)");
+  DemoOptions dopt;
+  dopt.models_dir = DC_SHIPPED_MODELS_DIR;
+  dm->add_option("--task", dopt.task, "Task")->capture_default_str();
+  dm->add_option("--models", dopt.models_dir, "Folder of the shipped models")->capture_default_str();
+  dm->add_option("--wm", dopt.wm, "World model: rssm | lewm | ebjepa")->capture_default_str();
+  dm->add_option("--episodes", dopt.episodes, "Episodes per setting")->capture_default_str()->check(CLI::PositiveNumber);
+  dm->add_option("--seed", dopt.seed, "Seed; same seed, same table")->capture_default_str();
+  dm->add_option("--jobs", dopt.jobs, "Worker threads (results do not depend on it)")->capture_default_str()->check(CLI::PositiveNumber);
+  dm->add_option("--out", dopt.out_dir, "Output folder (results.json, success_vs_n.png)")->capture_default_str();
+  dm->callback([&]() {
+    if (run_demo(dopt) != 0) throw CLI::RuntimeError(1);
   });
 
   dc::sim::add_servo_emu_command(app);
