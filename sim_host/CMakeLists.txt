@@ -21,6 +21,7 @@ add_library(dc_sim STATIC
   tasks/so101_task.cpp
   tasks/registry.cpp
   tasks/so101_pick_insert.cpp
+  tasks/so101_usb_insert.cpp
   tasks/panda_task.cpp
   tasks/panda_insert_perturbed.cpp
   experts/so101_kinematics.cpp

@@ -10,6 +10,8 @@ namespace sim {
 
 std::unique_ptr<So101Task> make_so101_pick_insert(MjModelPtr model);
 std::unique_ptr<Expert> make_so101_pick_insert_expert(MjModelPtr model);
+std::unique_ptr<So101Task> make_so101_usb_insert(MjModelPtr model);
+std::unique_ptr<Expert> make_so101_usb_insert_expert(MjModelPtr model);
 
 }  // namespace sim
 }  // namespace dc
