@@ -5,14 +5,14 @@
 
   Dimensions (USB 2.0 specification, Standard-A plug and receptacle, rounded):
     plug shell 12.0 x 4.5 mm, 12 mm long (the spec's 12.0 x 4.5 mm shell, 12 mm mating
-    length); overmold (the body the gripper holds) 18 x 10 x 22 mm, a typical moulded
+    length); overmold (the body the gripper holds) 20 x 12 x 22 mm, a typical moulded
     cable plug; mass 3 g shell + 7 g overmold and cable stub (engineering estimate: a
     USB cable plug weighs 5-15 g).
     receptacle (port) 13.4 x 5.9 mm, 13 mm deep: 0.7 mm clearance per side (the spec's
     receptacle shell opening is about 12.5 x 5.1 mm around the 12.0 x 4.5 plug with
     spring tabs; the tabs are not modelled as geometry, see the latch in the task), with
-    a 1.5 mm x 45 deg lead-in chamfer at the mouth (receptacle shells are flared).
-  Hub: 30 x 60 x 20 mm (a small two-port hub / board block), the two ports 30 mm apart
+    a 2 mm x 45 deg lead-in chamfer at the mouth (receptacle shells are flared).
+  Hub: 30 x 80 x 20 mm (a small two-port hub / board block), the two ports 40 mm apart
   along its long (local y) axis, each port's long side along local y. Hub frame origin at
   the hub's centre on the table, z up.
   Friction: nickel-plated steel shell on the receptacle 0.3 (steel on steel, lubricated
@@ -20,14 +20,14 @@
   friction, 1.5, is used in finger contacts: the arm's geoms have priority).
   Generated geometry of the hub: one base slab under both ports (floor 7 mm above the
   table), per port four walls up to the chamfer, four walls set back by the chamfer in
-  its top 1.5 mm, four 45 deg prisms forming the chamfer.
+  its top 2 mm, four 45 deg prisms forming the chamfer.
 -->
 <mujoco model="so101_usb_insert">
   <option timestep="0.001" gravity="0 0 -9.81" integrator="Euler" cone="elliptic" impratio="10"/>
   <include file="so101_body.xml"/>
   <default>
     <default class="hub">
-      <geom type="box" friction="0.3 0.005 0.0001" rgba="0.25 0.25 0.3 1"/>
+      <geom type="box" friction="0.3 0.005 0.0001" solref="0.004 1" rgba="0.25 0.25 0.3 1"/>
     </default>
   </default>
   <asset>
@@ -38,38 +38,46 @@
     <light name="top" pos="0 0 1.5" dir="0 0 -1" directional="true"/>
     <geom name="table" type="plane" size="1 1 0.05" material="table" friction="0.8 0.005 0.0001"/>
     <!-- Plug: frame origin at the centre of the shell's tip (its front face), local x
-         the thin (4.5 mm) axis, along which the jaw closes on the 10 mm overmold. -->
-    <body name="plug" pos="0.2 -0.015 0.008">
+         the thin (4.5 mm) axis, along which the jaw closes on the 12 mm overmold. -->
+    <body name="plug" pos="0.2 -0.02 0.008">
       <freejoint name="plug"/>
-      <geom name="plug_shell" type="box" pos="0 0 0.006" size="0.00225 0.006 0.006" mass="0.003" condim="4" friction="0.3 0.005 0.0001" rgba="0.8 0.8 0.85 1"/>
-      <geom name="plug_body" type="box" pos="0 0 0.023" size="0.005 0.009 0.011" mass="0.007" condim="4" friction="1 0.005 0.0001" rgba="0.1 0.1 0.1 1"/>
+      <geom name="plug_shell" type="box" pos="0 0 0.006" size="0.00225 0.006 0.006" mass="0.003" condim="4" friction="0.3 0.005 0.0001" solref="0.004 1" rgba="0.8 0.8 0.85 1"/>
+      <geom name="plug_body" type="box" pos="0 0 0.023" size="0.006 0.010 0.011" mass="0.007" condim="4" friction="1 0.005 0.0001" solref="0.004 1" rgba="0.1 0.1 0.1 1"/>
+      <!-- The cable: a strain relief straight up from the overmold, then the cable bending
+           over sideways (along local +y, in the slot between the fingers). 6 g at 22 mm
+           off the axis stand for the weight of the first 20 cm of a USB cable (about
+           30 g/m) the plug carries through the cable's bending stiffness. It puts the
+           centre of mass 7 mm off the axis, beyond the tip's 6 mm half length: like a
+           real cabled plug, a plug let go anywhere but in a port falls over. -->
+      <geom name="plug_relief" type="capsule" fromto="0 0 0.034 0 0 0.037" size="0.003" mass="0.001" condim="3" friction="1 0.005 0.0001" rgba="0.1 0.1 0.1 1"/>
+      <geom name="plug_cable" type="capsule" fromto="0 0.003 0.037 0 0.040 0.037" size="0.002" mass="0.005" condim="3" friction="1 0.005 0.0001" rgba="0.1 0.1 0.1 1"/>
     </body>
     <body name="hub" mocap="true" pos="0.2 0 0">
-      <geom name="base" class="hub" pos="0.00000 0.00000 0.00350" size="0.01500 0.03000 0.00350"/>
-      <geom name="p0_lo_px" class="hub" pos="0.00898 -0.01500 0.01275" size="0.00602 0.01500 0.00575"/>
-      <geom name="p0_lo_nx" class="hub" pos="-0.00898 -0.01500 0.01275" size="0.00602 0.01500 0.00575"/>
-      <geom name="p0_lo_py" class="hub" pos="0.00000 -0.00415 0.01275" size="0.00295 0.00415 0.00575"/>
-      <geom name="p0_lo_ny" class="hub" pos="0.00000 -0.02585 0.01275" size="0.00295 0.00415 0.00575"/>
-      <geom name="p0_hi_px" class="hub" pos="0.00973 -0.01500 0.01925" size="0.00528 0.01500 0.00075"/>
-      <geom name="p0_hi_nx" class="hub" pos="-0.00973 -0.01500 0.01925" size="0.00528 0.01500 0.00075"/>
-      <geom name="p0_hi_py" class="hub" pos="0.00000 -0.00340 0.01925" size="0.00445 0.00340 0.00075"/>
-      <geom name="p0_hi_ny" class="hub" pos="0.00000 -0.02660 0.01925" size="0.00445 0.00340 0.00075"/>
-      <geom name="p0_ch_px" class="hub" pos="0.00445 -0.01500 0.01850" size="0.00106 0.00820 0.00106" quat="0.9238795 0 0.3826834 0"/>
-      <geom name="p0_ch_nx" class="hub" pos="-0.00445 -0.01500 0.01850" size="0.00106 0.00820 0.00106" quat="0.9238795 0 0.3826834 0"/>
-      <geom name="p0_ch_py" class="hub" pos="0.00000 -0.00680 0.01850" size="0.00445 0.00106 0.00106" quat="0.9238795 0.3826834 0 0"/>
-      <geom name="p0_ch_ny" class="hub" pos="0.00000 -0.02320 0.01850" size="0.00445 0.00106 0.00106" quat="0.9238795 0.3826834 0 0"/>
-      <geom name="p1_lo_px" class="hub" pos="0.00898 0.01500 0.01275" size="0.00602 0.01500 0.00575"/>
-      <geom name="p1_lo_nx" class="hub" pos="-0.00898 0.01500 0.01275" size="0.00602 0.01500 0.00575"/>
-      <geom name="p1_lo_py" class="hub" pos="0.00000 0.02585 0.01275" size="0.00295 0.00415 0.00575"/>
-      <geom name="p1_lo_ny" class="hub" pos="0.00000 0.00415 0.01275" size="0.00295 0.00415 0.00575"/>
-      <geom name="p1_hi_px" class="hub" pos="0.00973 0.01500 0.01925" size="0.00528 0.01500 0.00075"/>
-      <geom name="p1_hi_nx" class="hub" pos="-0.00973 0.01500 0.01925" size="0.00528 0.01500 0.00075"/>
-      <geom name="p1_hi_py" class="hub" pos="0.00000 0.02660 0.01925" size="0.00445 0.00340 0.00075"/>
-      <geom name="p1_hi_ny" class="hub" pos="0.00000 0.00340 0.01925" size="0.00445 0.00340 0.00075"/>
-      <geom name="p1_ch_px" class="hub" pos="0.00445 0.01500 0.01850" size="0.00106 0.00820 0.00106" quat="0.9238795 0 0.3826834 0"/>
-      <geom name="p1_ch_nx" class="hub" pos="-0.00445 0.01500 0.01850" size="0.00106 0.00820 0.00106" quat="0.9238795 0 0.3826834 0"/>
-      <geom name="p1_ch_py" class="hub" pos="0.00000 0.02320 0.01850" size="0.00445 0.00106 0.00106" quat="0.9238795 0.3826834 0 0"/>
-      <geom name="p1_ch_ny" class="hub" pos="0.00000 0.00680 0.01850" size="0.00445 0.00106 0.00106" quat="0.9238795 0.3826834 0 0"/>
+      <geom name="base" class="hub" pos="0.00000 0.00000 0.00350" size="0.01500 0.04000 0.00350"/>
+      <geom name="p0_lo_px" class="hub" pos="0.00898 -0.02000 0.01250" size="0.00602 0.02000 0.00550"/>
+      <geom name="p0_lo_nx" class="hub" pos="-0.00898 -0.02000 0.01250" size="0.00602 0.02000 0.00550"/>
+      <geom name="p0_lo_py" class="hub" pos="0.00000 -0.00665 0.01250" size="0.00295 0.00665 0.00550"/>
+      <geom name="p0_lo_ny" class="hub" pos="0.00000 -0.03335 0.01250" size="0.00295 0.00665 0.00550"/>
+      <geom name="p0_hi_px" class="hub" pos="0.00997 -0.02000 0.01900" size="0.00502 0.02000 0.00100"/>
+      <geom name="p0_hi_nx" class="hub" pos="-0.00997 -0.02000 0.01900" size="0.00502 0.02000 0.00100"/>
+      <geom name="p0_hi_py" class="hub" pos="0.00000 -0.00565 0.01900" size="0.00495 0.00565 0.00100"/>
+      <geom name="p0_hi_ny" class="hub" pos="0.00000 -0.03435 0.01900" size="0.00495 0.00565 0.00100"/>
+      <geom name="p0_ch_px" class="hub" pos="0.00495 -0.02000 0.01800" size="0.00141 0.00870 0.00141" quat="0.9238795 0 0.3826834 0"/>
+      <geom name="p0_ch_nx" class="hub" pos="-0.00495 -0.02000 0.01800" size="0.00141 0.00870 0.00141" quat="0.9238795 0 0.3826834 0"/>
+      <geom name="p0_ch_py" class="hub" pos="0.00000 -0.01130 0.01800" size="0.00495 0.00141 0.00141" quat="0.9238795 0.3826834 0 0"/>
+      <geom name="p0_ch_ny" class="hub" pos="0.00000 -0.02870 0.01800" size="0.00495 0.00141 0.00141" quat="0.9238795 0.3826834 0 0"/>
+      <geom name="p1_lo_px" class="hub" pos="0.00898 0.02000 0.01250" size="0.00602 0.02000 0.00550"/>
+      <geom name="p1_lo_nx" class="hub" pos="-0.00898 0.02000 0.01250" size="0.00602 0.02000 0.00550"/>
+      <geom name="p1_lo_py" class="hub" pos="0.00000 0.03335 0.01250" size="0.00295 0.00665 0.00550"/>
+      <geom name="p1_lo_ny" class="hub" pos="0.00000 0.00665 0.01250" size="0.00295 0.00665 0.00550"/>
+      <geom name="p1_hi_px" class="hub" pos="0.00997 0.02000 0.01900" size="0.00502 0.02000 0.00100"/>
+      <geom name="p1_hi_nx" class="hub" pos="-0.00997 0.02000 0.01900" size="0.00502 0.02000 0.00100"/>
+      <geom name="p1_hi_py" class="hub" pos="0.00000 0.03435 0.01900" size="0.00495 0.00565 0.00100"/>
+      <geom name="p1_hi_ny" class="hub" pos="0.00000 0.00565 0.01900" size="0.00495 0.00565 0.00100"/>
+      <geom name="p1_ch_px" class="hub" pos="0.00495 0.02000 0.01800" size="0.00141 0.00870 0.00141" quat="0.9238795 0 0.3826834 0"/>
+      <geom name="p1_ch_nx" class="hub" pos="-0.00495 0.02000 0.01800" size="0.00141 0.00870 0.00141" quat="0.9238795 0 0.3826834 0"/>
+      <geom name="p1_ch_py" class="hub" pos="0.00000 0.02870 0.01800" size="0.00495 0.00141 0.00141" quat="0.9238795 0.3826834 0 0"/>
+      <geom name="p1_ch_ny" class="hub" pos="0.00000 0.01130 0.01800" size="0.00495 0.00141 0.00141" quat="0.9238795 0.3826834 0 0"/>
     </body>
   </worldbody>
 </mujoco>

@@ -1,25 +1,29 @@
 // so101_usb_insert: unplug a USB-A-like plug from port A of a two-port hub and insert it
 // into port B (the paper's SO-101 USB unplug / insert experiment; precision: 0.7 mm
-// clearance per side behind a 1.5 mm lead-in chamfer).
+// clearance per side behind a 2 mm lead-in chamfer). Scene and sources:
+// sim_host/models/so101_usb_insert.xml, docs/task-so101_usb_insert.md.
 //
 // Observation (14): 6 joint angles (rad, from the servo encoders); plug tip x, y, z (m,
 // the centre of the shell's front face) and plug yaw modulo 180 deg (rad, the direction
 // of its thin axis, in [-pi/2, pi/2)); port B x, y (centre of its opening) and z (opening
 // height) (m) and port B yaw modulo 180 deg (rad, the direction of its thin axis).
 // Action (6): absolute joint position targets (rad) at 30 Hz.
-// Latch: in the last 2 mm of a port a 2.5 N pull holds the plug in (the receptacle's
-// spring tabs in the shell's dimples): unplugging takes a pull straight up, and the plug
-// snaps free of it (stick-slip); a sideways pull wedges the shell in the tight receptacle.
-// Perturbation: when the carried plug first comes over port B (within 3 mm of its axis, its
-// tip less than 10 mm above the opening), after a random delay of up to 0.4 s the hub is
-// bumped 1.5-3 cm (times the perturbation knob) in a random direction over 0.13 s.
+// Randomised: hub position (x 0.175-0.215 m, y -0.04-0.04 m) and yaw (+-0.6 rad), which
+// of the two ports holds the plug (the other one is the target B).
+// Latch: over the last 2 mm of a port a 2.5 N pull holds the plug in (the receptacle's
+// spring tabs in the shell's dimples): unplugging takes a pull straight up and the plug
+// snaps free (stick-slip); a sideways pull wedges the shell in the tight receptacle.
+// Perturbation: when the carried plug first comes over port B (within 1.5 mm of its axis,
+// its tip less than 8 mm above the opening), after a random delay of up to 0.2 s the hub
+// is bumped 1.5-3 cm (times the perturbation knob) in a random direction over 0.13 s
+// (a knock on the desk, a tug on the hub's own cable). The expert settles over the port
+// for 0.27 s before it inserts, so the bump always comes before the plug is in.
 // Success: the plug is seated in port B (its tip less than 2.5 mm above the seated depth,
 // within 2 mm of the port's axis, upright) and the gripper has let go (jaw opened).
-// Failure: the plug toppled (tilted past 45 deg: a top-down gripper cannot stand it up
-// again) or was lost off the table.
+// Failure: the plug toppled (tilted past 45 deg): its cable pulls a plug that is let go
+// anywhere but in a port over, and a top-down gripper cannot stand a lying plug up again;
+// or the plug was lost off the table.
 #include <cmath>
-#include <cstdio>
-#include <cstdlib>
 #include <limits>
 #include <memory>
 
@@ -37,7 +41,7 @@ constexpr double kPi = 3.14159265358979323846;
 constexpr double kHubTop = 0.020;          // port opening height
 constexpr double kSeatedTip = 0.008;       // tip height of a seated plug (12 mm shell)
 constexpr double kPlugHeight = 0.034;      // shell 12 mm + overmold 22 mm
-constexpr double kPortOffset = 0.015;      // ports at hub-local y = -+15 mm
+constexpr double kPortOffset = 0.020;      // ports at hub-local y = -+20 mm
 constexpr double kHoleHalf[2] = {0.00295, 0.0067};  // hole half sizes, hub-local x, y
 constexpr double kSeatedTol = 0.0025;      // success: tip within 2.5 mm of seated
 constexpr double kLatchTravel = 0.002;     // the latch acts in the last 2 mm
@@ -123,14 +127,10 @@ class UsbInsert final : public So101Task {
     // The bump (see the header): delay up to 12 ticks, 1.5-3 cm, sliding 4 ticks, the hub
     // staying within reach.
     const double hub_xy[2] = {hx, hy};
-    push_.plan(rng, hub_xy, 8.0, 0.015, 0.03, st.perturbation, {0.165, 0.225, -0.06, 0.06}, kPushTicks);
+    push_.plan(rng, hub_xy, 6.0, 0.015, 0.03, st.perturbation, {0.165, 0.225, -0.06, 0.06}, kPushTicks);
   }
 
-  void forget_future() override {
-    push_.forget_future(ticks_);
-    dbg_copy_ = true;
-  }
-  bool dbg_copy_ = false;
+  void forget_future() override { push_.forget_future(ticks_); }
 
   void on_period() override {
     mjData* d = plant().data();
@@ -139,14 +139,9 @@ class UsbInsert final : public So101Task {
     if (!push_.armed()) {
       double b[2];
       port(target_, b);
-      over_b = std::hypot(tip[0] - b[0], tip[1] - b[1]) < 0.003 && tip[2] < kHubTop + 0.010;
+      over_b = std::hypot(tip[0] - b[0], tip[1] - b[1]) < 0.0015 && tip[2] < kHubTop + 0.008;
     }
     push_.on_period(ticks_, over_b, d->mocap_pos + 3 * mocap_);
-    if (std::getenv("USB_TDEBUG") && !dbg_copy_) {
-      double b[2];
-      port(target_, b);
-      std::fprintf(stderr, "T %d tip %.4f %.4f %.4f port %.4f %.4f up %.3f jaw %.3f armed %d\n", ticks_, tip[0], tip[1], tip[2], b[0], b[1], d->xmat[9 * plug_body_ + 8], plant().joint_angle(5), push_.armed() ? 1 : 0);
-    }
     // The latch: a pull into whichever port the plug's tip is in, over its last 2 mm.
     double* f = d->xfrc_applied + 6 * plug_body_;
     f[2] = 0.0;
@@ -248,9 +243,9 @@ class UsbInsertExpert final : public Expert {
     double jaw = kOpen;
     // Heights of the ee site (1.1 cm behind the fingertips): grasp 6 mm below the
     // overmold's top (the fingertips 5 mm above its bottom, clear of the hub); carry with
-    // the tip 4 mm above the opening; approach with the fingertips 8 mm over the plug.
+    // the tip 4 mm above the opening; approach with the fingertips 8 mm over the cable.
     const double grasp_z = tip[2] + kGraspAbove;
-    const double approach_z = tip[2] + kPlugHeight + 0.019;
+    const double approach_z = tip[2] + kPlugHeight + 0.026;
     const double carry_z = kHubTop + 0.004 + kGraspAbove;
     const double insert_z = kSeatedTip - 0.001 + kGraspAbove;
     const double off[2] = {ee[0] - tip[0], ee[1] - tip[1]};
@@ -270,12 +265,18 @@ class UsbInsertExpert final : public Expert {
       case Phase::kApproach:
         set(goal, pick[0], pick[1], approach_z);
         servo_.align_closing(q, plug_yaw, kPi, 0.5);
-        if (near_xy(ee, goal, 0.003) && std::fabs(ee[2] - approach_z) < 0.008 && grip_yaw_err < 0.06) phase_ = Phase::kDescend;
+        if (near_xy(ee, goal, 0.003) && std::fabs(ee[2] - approach_z) < 0.005 && grip_yaw_err < 0.06) {
+          phase_ = Phase::kDescend;
+          blocked_ = 0;
+        }
         break;
       case Phase::kDescend:
         set(goal, pick[0], pick[1], grasp_z);
         servo_.align_closing(q, plug_yaw, kPi, 0.5);
-        if (!near_xy(ee, pick, 0.005)) phase_ = Phase::kApproach;  // moved: start over
+        // Moved, or a finger landed on the overmold (the arm stays behind its target):
+        // start over.
+        blocked_ = ee[2] - target[2] > 0.005 ? blocked_ + 1 : 0;
+        if (!near_xy(ee, pick, 0.005) || blocked_ > 6) phase_ = Phase::kApproach;
         if (std::fabs(ee[2] - grasp_z) < 0.003) {
           phase_ = Phase::kClose;
           wait_ = 0;
@@ -357,7 +358,6 @@ class UsbInsertExpert final : public Expert {
         if (!seated_b && ee[2] > approach_z - 0.008) phase_ = Phase::kApproach;
         break;
     }
-    if (std::getenv("USB_DEBUG")) std::fprintf(stderr, "DBG ph %d ee %.4f %.4f %.4f tip %.4f %.4f %.4f port %.4f %.4f align %.4f yerr %.3f hold %.4f jaw %.3f\n", static_cast<int>(phase_), ee[0], ee[1], ee[2], tip[0], tip[1], tip[2], port[0], port[1], align, yaw_err, hold, q[5]);
     const bool careful = phase_ == Phase::kDescend || phase_ == Phase::kPull;
     servo_.command(q, goal, careful ? 0.0012 : phase_ == Phase::kInsert ? 0.0025 : 0.003, jaw, action);
     return true;
@@ -368,7 +368,7 @@ class UsbInsertExpert final : public Expert {
   static constexpr double kOpen = 0.35;
   static constexpr double kClosed = -0.17;
   static constexpr double kGraspAbove = kPlugHeight - 0.006;  // ee above the tip when held
-  static constexpr double kPickShift = 0.0022;
+  static constexpr double kPickShift = 0.0;
   static constexpr int kSettleTicks = 8;
 
   static void set(double* g, double x, double y, double z) {
@@ -381,6 +381,7 @@ class UsbInsertExpert final : public Expert {
   So101CartesianServo servo_;
   Phase phase_ = Phase::kApproach;
   int wait_ = 0;
+  int blocked_ = 0;
   double best_tip_ = 0.0;
   double filt_[2] = {};  // low-pass filtered plug-to-port offset (x, y)
 };
