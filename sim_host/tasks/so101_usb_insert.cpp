@@ -128,6 +128,8 @@ class UsbInsert final : public So101Task {
     // staying within reach.
     const double hub_xy[2] = {hx, hy};
     push_.plan(rng, hub_xy, 6.0, 0.015, 0.03, st.perturbation, {0.165, 0.225, -0.06, 0.06}, kPushTicks);
+    mj_kinematics(plant().model(), d);
+    latch();
   }
 
   void forget_future() override { push_.forget_future(ticks_); }
@@ -142,11 +144,18 @@ class UsbInsert final : public So101Task {
       over_b = std::hypot(tip[0] - b[0], tip[1] - b[1]) < 0.0015 && tip[2] < kHubTop + 0.008;
     }
     push_.on_period(ticks_, over_b, d->mocap_pos + 3 * mocap_);
-    // The latch: a pull into whichever port the plug's tip is in, over its last 2 mm.
+    latch();
+  }
+
+  // The latch: a pull into whichever port the plug's tip is in, over its last 2 mm; set
+  // for the coming control period.
+  void latch() {
+    mjData* d = plant().data();
+    const double* tip = d->xpos + 3 * plug_body_;
     double* f = d->xfrc_applied + 6 * plug_body_;
     f[2] = 0.0;
     for (int k = 0; k < 2; ++k)
-      if (in_port(k, 0.0) && tip[2] < kSeatedTip + kLatchTravel) f[2] = -kLatchForce;
+      if (in_port(k) && tip[2] < kSeatedTip + kLatchTravel) f[2] = -kLatchForce;
   }
 
   void read_features(float* f) const override {
@@ -194,15 +203,15 @@ class UsbInsert final : public So101Task {
  private:
   static constexpr int kPushTicks = 4;
 
-  // The plug's tip inside port k's hole (hub frame), with `margin` to spare, below the opening.
-  bool in_port(int k, double margin) const {
+  // The plug's tip inside port k's hole (hub frame), below the opening.
+  bool in_port(int k) const {
     const mjData* d = plant().data();
     const double* tip = d->xpos + 3 * plug_body_;
     double c[2];
     port(k, c);
     const double yaw = hub_yaw(), dx = tip[0] - c[0], dy = tip[1] - c[1];
     const double lx = std::cos(yaw) * dx + std::sin(yaw) * dy, ly = -std::sin(yaw) * dx + std::cos(yaw) * dy;
-    return std::fabs(lx) < kHoleHalf[0] - margin && std::fabs(ly) < kHoleHalf[1] - margin && tip[2] < kHubTop;
+    return std::fabs(lx) < kHoleHalf[0] && std::fabs(ly) < kHoleHalf[1] && tip[2] < kHubTop;
   }
 
   int plug_body_ = -1, hub_body_ = -1, plug_qpos_ = 0, mocap_ = 0;

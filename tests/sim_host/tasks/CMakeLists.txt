@@ -1,2 +1,3 @@
 # Simulated tasks: scenes, boards, perturbations and the scripted experts.
 dc_add_doctest(NAME sim_panda_task SOURCES test_panda_insert_perturbed.cpp LIBS dc_sim)
+dc_add_doctest(NAME sim_so101_usb_insert SOURCES test_so101_usb_insert.cpp LIBS dc_sim)
