@@ -10,9 +10,11 @@
 // Action (6): absolute joint position targets (rad) at 30 Hz.
 // Randomised: hub position (x 0.175-0.215 m, y -0.04-0.04 m) and yaw (+-0.6 rad), which
 // of the two ports holds the plug (the other one is the target B).
-// Latch: over the last 2 mm of a port a 2.5 N pull holds the plug in (the receptacle's
-// spring tabs in the shell's dimples): unplugging takes a pull straight up and the plug
-// snaps free (stick-slip); a sideways pull wedges the shell in the tight receptacle.
+// Latch: over the last 2 mm of a port a 10 N pull holds the plug in (the receptacle's
+// spring tabs in the shell's dimples; 10 N is the USB 2.0 minimum extraction force):
+// unplugging takes a real pull straight up, the arm winds up against it and the plug
+// snaps free (stick-slip). The insertion force is not modelled (the latch pulls the plug
+// home over the last 2 mm).
 // Perturbation: when the carried plug first comes over port B (within 1.5 mm of its axis,
 // its tip less than 8 mm above the opening), after a random delay of up to 0.2 s the hub
 // is bumped 1.5-3 cm (times the perturbation knob) in a random direction over 0.13 s
@@ -45,7 +47,7 @@ constexpr double kPortOffset = 0.020;      // ports at hub-local y = -+20 mm
 constexpr double kHoleHalf[2] = {0.00295, 0.0067};  // hole half sizes, hub-local x, y
 constexpr double kSeatedTol = 0.0025;      // success: tip within 2.5 mm of seated
 constexpr double kLatchTravel = 0.002;     // the latch acts in the last 2 mm
-constexpr double kLatchForce = 2.5;        // N (see the header of the XML / the doc)
+constexpr double kLatchForce = 10.0;       // N, USB 2.0 minimum extraction force
 double kHome[4] = {0.0, 0.0, 0.0, 0.0};    // set once from the kinematics (see UsbInsert)
 
 double yaw_of_quat(const double* q) {  // rotation about world z of a body's frame

@@ -195,9 +195,9 @@ TEST_CASE("so101_usb_insert: the planning copy does not know the bump") {
 }
 
 TEST_CASE("so101_usb_insert: the latch holds the plug until a real pull straight up") {
-  CHECK(pull(3, 0.0, 0.0, 20) < 0.0085);  // seated (8 mm) under its own weight
-  CHECK(pull(3, 0.0, 2.0, 20) < 0.0085);  // 2 N up: less than the 2.5 N latch + weight
-  CHECK(pull(3, 0.0, 3.5, 5) > 0.020);    // 3.5 N up: it snaps free and out of the port
+  CHECK(pull(3, 0.0, 0.0, 20) < 0.0085);   // seated (8 mm) under its own weight
+  CHECK(pull(3, 0.0, 9.0, 20) < 0.0085);   // 9 N up: less than the 10 N latch + weight
+  CHECK(pull(3, 0.0, 11.0, 5) > 0.020);    // 11 N up: it snaps free and out of the port
 }
 
 TEST_CASE("so101_usb_insert: a plug let go outside a port falls over; in a port it stands") {
