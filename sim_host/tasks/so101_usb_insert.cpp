@@ -16,10 +16,11 @@
 // snaps free (stick-slip). The insertion force is not modelled (the latch pulls the plug
 // home over the last 2 mm).
 // Perturbation: when the carried plug first comes over port B (within 1.5 mm of its axis,
-// its tip less than 8 mm above the opening), after a random delay of up to 0.2 s the hub
+// its tip less than 12 mm above the opening), after a random delay of up to 0.2 s the hub
 // is bumped 1.5-3 cm (times the perturbation knob) in a random direction over 0.13 s
 // (a knock on the desk, a tug on the hub's own cable). The expert settles over the port
-// for 0.27 s before it inserts, so the bump always comes before the plug is in.
+// (entering within 1.5 mm) for at least 0.27 s before it inserts, so the bump always
+// comes before the plug is in.
 // Success: the plug is seated in port B (its tip less than 2.5 mm above the seated depth,
 // within 2 mm of the port's axis, upright) and the gripper has let go (jaw opened).
 // Failure: the plug toppled (tilted past 45 deg): its cable pulls a plug that is let go
@@ -143,7 +144,7 @@ class UsbInsert final : public So101Task {
     if (!push_.armed()) {
       double b[2];
       port(target_, b);
-      over_b = std::hypot(tip[0] - b[0], tip[1] - b[1]) < 0.0015 && tip[2] < kHubTop + 0.008;
+      over_b = std::hypot(tip[0] - b[0], tip[1] - b[1]) < 0.0015 && tip[2] < kHubTop + 0.012;
     }
     push_.on_period(ticks_, over_b, d->mocap_pos + 3 * mocap_);
     latch();
@@ -319,7 +320,7 @@ class UsbInsertExpert final : public Expert {
           phase_ = Phase::kRetreat;  // no longer in the hand
           break;
         }
-        if (filt_align < 0.0015 && std::fabs(yaw_err) < 0.05 && std::fabs(ee[2] - carry_z) < 0.004) {
+        if (filt_align < 0.0015 && align < 0.0015 && std::fabs(yaw_err) < 0.05 && std::fabs(ee[2] - carry_z) < 0.004) {
           phase_ = Phase::kSettle;
           wait_ = 0;
         }
