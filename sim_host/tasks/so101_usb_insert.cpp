@@ -27,7 +27,6 @@
 // anywhere but in a port over, and a top-down gripper cannot stand a lying plug up again;
 // or the plug was lost off the table.
 #include <cmath>
-#include <limits>
 #include <memory>
 
 #include "experts/so101_cartesian.hpp"
@@ -236,6 +235,7 @@ class UsbInsertExpert final : public Expert {
   void reset(std::uint64_t) override {
     phase_ = Phase::kApproach;
     wait_ = 0;
+    blocked_ = 0;
     filt_[0] = filt_[1] = 0.0;
     servo_.reset();
   }
@@ -255,7 +255,7 @@ class UsbInsertExpert final : public Expert {
     double jaw = kOpen;
     // Heights of the ee site (1.1 cm behind the fingertips): grasp 6 mm below the
     // overmold's top (the fingertips 5 mm above its bottom, clear of the hub); carry with
-    // the tip 4 mm above the opening; approach with the fingertips 8 mm over the cable.
+    // the tip 4 mm above the opening; approach with the fingertips 10 mm over the cable.
     const double grasp_z = tip[2] + kGraspAbove;
     const double approach_z = tip[2] + kPlugHeight + 0.026;
     const double carry_z = kHubTop + 0.004 + kGraspAbove;
@@ -267,11 +267,11 @@ class UsbInsertExpert final : public Expert {
     const double filt_align = std::hypot(filt_[0], filt_[1]);
     const double hold = ee[2] - tip[2];  // about kGraspAbove while held
     const bool seated_b = align < 0.002 && tip[2] < kSeatedTip + kSeatedTol;
-    // The fixed finger's lip is 8.2 mm behind the ee site along the closing direction:
-    // the ee goes 2.2 mm past the plug's axis towards the moving jaw (lip 1 mm clear of
-    // the 10 mm overmold), so the closing jaw presses the plug onto the fixed finger.
+    // The ee over the plug's axis: the fixed finger's lip, 8.2 mm behind the ee site along
+    // the closing direction, is 2.2 mm clear of the 12 mm overmold; the closing jaw
+    // presses the plug onto it.
     const double cy = servo_.observed_closing_yaw(q);
-    const double pick[2] = {tip[0] + kPickShift * std::cos(cy), tip[1] + kPickShift * std::sin(cy)};
+    const double pick[2] = {tip[0], tip[1]};
     const double grip_yaw_err = std::fabs(wrap_period(cy - plug_yaw, kPi));
     switch (phase_) {
       case Phase::kApproach:
@@ -380,7 +380,6 @@ class UsbInsertExpert final : public Expert {
   static constexpr double kOpen = 0.35;
   static constexpr double kClosed = -0.17;
   static constexpr double kGraspAbove = kPlugHeight - 0.006;  // ee above the tip when held
-  static constexpr double kPickShift = 0.0;
   static constexpr int kSettleTicks = 8;
 
   static void set(double* g, double x, double y, double z) {
