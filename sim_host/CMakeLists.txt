@@ -22,6 +22,7 @@ add_library(dc_sim STATIC
   tasks/registry.cpp
   tasks/so101_pick_insert.cpp
   tasks/so101_catch_rolling.cpp
+  tasks/so101_usb_insert.cpp
   tasks/panda_task.cpp
   tasks/panda_insert_perturbed.cpp
   experts/so101_kinematics.cpp
