@@ -20,6 +20,7 @@
 #include "demos/demo_file.hpp"
 #include "run/episode.hpp"
 #include "run/demo.hpp"
+#include "train/export.hpp"
 #include "run/eval.hpp"
 #include "run/plots.hpp"
 #include "servo_emu/servo_emu_command.hpp"
@@ -328,6 +329,30 @@ int main(int argc, char** argv) {
                   r.nearest_dream_distance, r.switch_rate);
       for (const auto& f : r.failures) std::printf("  failed: %s x %d\n", f.first.c_str(), f.second);
     }
+  });
+
+  // info
+  CLI::App* inf = app.add_subcommand("info", "Validate a model file and print its kind, sizes and training config");
+  std::string info_file;
+  inf->add_option("file", info_file, "Model file")->required();
+  inf->callback([&]() {
+    dc::train::LoadedModel m;
+    std::string error;
+    if (!dc::train::load_model_file(info_file, &m, &error)) {
+      std::fprintf(stderr, "dreamchunk info: %s\n", error.c_str());
+      throw CLI::RuntimeError(1);
+    }
+    const char* kinds[] = {"?", "jepa", "rssm", "flow_policy"};
+    const auto k = static_cast<int>(m.view.kind);
+    std::printf("%s: %zu bytes, kind %s, %d tensors, CRC ok\n", info_file.c_str(), m.size, k >= 1 && k <= 3 ? kinds[k] : "?",
+                m.view.tensor_count);
+    const char* dims[] = {"obs", "action", "hidden", "embed", "latent", "action_hidden", "action_embed", "pred_hidden",
+                          "deter", "stoch_cats", "stoch_classes", "blocks", "chunk", "time_features", "", ""};
+    std::printf("dims:");
+    for (int i = 0; i < dc::kDimCount; ++i)
+      if (m.view.dims[i] != 0) std::printf(" %s=%u", dims[i], m.view.dims[i]);
+    std::printf("\n");
+    if (m.view.metadata != nullptr) std::printf("metadata: %.*s\n", static_cast<int>(m.view.metadata_size), m.view.metadata);
   });
 
   // demo (the README's first command)

@@ -4,7 +4,7 @@ set -euo pipefail
 bin=$1
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
-for sub in sim collect tasks eval demo servo-emu; do "$bin" "$sub" --help > /dev/null; done
+for sub in sim collect tasks eval demo info servo-emu; do "$bin" "$sub" --help > /dev/null; done
 # Every task: same seed, same JSON, whatever the thread count.
 for task in $("$bin" tasks | awk '{print $1}'); do
   "$bin" sim --task "$task" --episodes 2 --seed 5 --sigma 0.2 --backlash-deg 1 --jobs 2 --json > "$tmp/t2.json" 2> /dev/null
