@@ -14,5 +14,7 @@ add_library(dc_train STATIC
   train_cli.cpp
   export.cpp
   loss_curve.cpp
+  wm_nets.cpp
+  world_model_train.cpp
 )
 target_link_libraries(dc_train PUBLIC dc_sim ${TORCH_LIBRARIES} CLI11::CLI11 nlohmann_json::nlohmann_json)

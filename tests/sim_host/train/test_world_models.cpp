@@ -1,0 +1,289 @@
+// World-model training (sim_host/train/world_model_train.cpp): the exported file, bound to
+// the core's float models, reproduces the torch forward pass it was trained with
+// (normalisation folded into the first layers); the same seed gives the same file; and
+// the loss of every kind falls on a small synthetic system.
+// libtorch pulls in glog, whose CHECK* macros would replace doctest's (a failing check
+// would abort the binary): torch first, glog's macros undefined, then doctest.
+#include <torch/torch.h>
+#undef CHECK
+#undef CHECK_EQ
+#undef CHECK_NE
+#undef CHECK_LT
+#undef CHECK_LE
+#undef CHECK_GT
+#undef CHECK_GE
+#include <doctest/doctest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <iterator>
+#include <memory>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "dreamchunk/capacity.hpp"
+#include "dreamchunk/jepa_model.hpp"
+#include "dreamchunk/rssm_model.hpp"
+#include "train/export.hpp"
+#include "train/wm_nets.hpp"
+#include "train/world_model_train.hpp"
+
+namespace {
+
+using dc::train::TrainedWm;
+using dc::train::WmConfig;
+using dc::train::WmReport;
+
+//                         N   H  A   O   Z    W
+using Caps = dc::Capacity<8, 16, 4, 16, 64, 128>;
+constexpr int kObs = 8, kAct = 3;
+
+// A small first-order plant: joint targets a (a random walk that leaves [-1, 1], so the
+// RSSM's a / max(|a|, 1) bends), q' = q + 0.35 (a - q); observations with offsets and
+// scales far from (0, 1) so the normalisation folding matters, and one constant column.
+dc::sim::DemoSet synthetic_demos(int episodes, int steps, unsigned seed) {
+  dc::sim::DemoSet d;
+  d.task = "synthetic_first_order";
+  d.control_hz = 30;
+  d.obs_dim = kObs;
+  d.action_dim = kAct;
+  std::mt19937 g(seed);
+  std::normal_distribution<float> n01(0.0f, 1.0f);
+  std::uniform_real_distribution<float> u(-1.0f, 1.0f);
+  for (int e = 0; e < episodes; ++e) {
+    dc::sim::DemoEpisode ep;
+    ep.start = d.actions.size() / kAct;
+    ep.length = static_cast<std::uint64_t>(steps);
+    ep.success = true;
+    float q[kAct], a[kAct];
+    for (int j = 0; j < kAct; ++j) {
+      q[j] = u(g);
+      a[j] = q[j] + 0.3f * u(g);
+    }
+    for (int t = 0; t < steps; ++t) {
+      for (int j = 0; j < kAct; ++j) a[j] = std::max(-1.8f, std::min(1.8f, a[j] + 0.15f * n01(g)));
+      float v[kAct];
+      for (int j = 0; j < kAct; ++j) {
+        const float next = q[j] + 0.35f * (a[j] - q[j]) + 0.01f * n01(g);
+        v[j] = next - q[j];
+        q[j] = next;
+      }
+      // Observation of the state reached: offset / scaled joints, velocities, a constant, a feature.
+      d.observations.push_back(1.5f + 0.5f * q[0]);
+      d.observations.push_back(-2.0f + 0.3f * q[1]);
+      d.observations.push_back(q[2]);
+      for (int j = 0; j < kAct; ++j) d.observations.push_back(5.0f * v[j]);
+      d.observations.push_back(0.7f);
+      d.observations.push_back(std::sin(q[0] + q[1]));
+      for (int j = 0; j < kAct; ++j) d.actions.push_back(a[j]);
+    }
+    d.episodes.push_back(ep);
+  }
+  return d;
+}
+
+WmConfig small_config(const std::string& kind, int steps) {
+  WmConfig c;
+  c.kind = kind;
+  c.hidden = 32;
+  c.embed = 16;
+  c.latent = 16;
+  c.action_hidden = 16;
+  c.action_embed = 16;
+  c.pred_hidden = 32;
+  c.deter = 16;
+  c.cats = 4;
+  c.classes = 4;
+  c.blocks = 2;
+  c.seq_len = 12;
+  c.steps = steps;
+  c.log_every = 10;
+  c.sigreg_dirs = 64;
+  c.threads = 1;
+  c.seed = 7;
+  c.dream_steps = 10;
+  c.progress = false;
+  return c;
+}
+
+std::vector<char> read_all(const std::string& path) {
+  std::ifstream f(path, std::ios::binary);
+  return std::vector<char>(std::istreambuf_iterator<char>(f), std::istreambuf_iterator<char>());
+}
+
+// max |a - b| relative to max(1, max |b|).
+double rel_err(const std::vector<float>& a, const torch::Tensor& b_in) {
+  const torch::Tensor b = b_in.contiguous();
+  REQUIRE(static_cast<std::int64_t>(a.size()) == b.numel());
+  const float* p = b.data_ptr<float>();
+  double err = 0, scale = 1;
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    err = std::max(err, static_cast<double>(std::fabs(a[i] - p[i])));
+    scale = std::max(scale, static_cast<double>(std::fabs(p[i])));
+  }
+  return err / scale;
+}
+
+torch::Tensor rows(const std::vector<float>& x, int cols, const std::vector<int>& at) {
+  std::vector<float> v;
+  for (int r : at) v.insert(v.end(), x.begin() + r * cols, x.begin() + (r + 1) * cols);
+  return torch::tensor(v).reshape({static_cast<std::int64_t>(at.size()), cols});
+}
+
+std::vector<float> to_vec(const torch::Tensor& t) {
+  const torch::Tensor c = t.contiguous();
+  return std::vector<float>(c.data_ptr<float>(), c.data_ptr<float>() + c.numel());
+}
+
+// Trains `kind` briefly, exports, binds the core model and compares encode, one predict
+// step and a 10-step dream of 8 candidates (the recorded actions of 8 episode starts).
+template <class Model>
+void check_equivalence(const std::string& kind) {
+  const dc::sim::DemoSet demos = synthetic_demos(8, 60, 3);
+  const std::string path = "test_wm_equiv_" + kind + ".dcm";
+  WmReport rep;
+  TrainedWm net;
+  std::string error;
+  REQUIRE_MESSAGE(dc::train::train_world_model(demos, "synthetic", small_config(kind, 60), path, &rep, &error, &net),
+                  error);
+  // The normalisation is far from identity: folding is exercised.
+  CHECK(net.obs.mean.abs().max().item<float>() > 1.0f);
+  CHECK(net.obs.std.min().item<float>() < 0.5f);
+
+  dc::train::LoadedModel file;
+  REQUIRE_MESSAGE(dc::train::load_model_file(path, &file, &error), error);
+  auto model = std::make_unique<Model>();
+  REQUIRE(model->bind(file.view) == dc::Error::kOk);
+  const int n = 8, horizon = 10, lat = model->latent_dim();
+  std::vector<int> start;
+  for (int e = 0; e < n; ++e) start.push_back(static_cast<int>(demos.episodes[static_cast<std::size_t>(e)].start) + 5);
+
+  torch::NoGradGuard ng;
+  auto t_encode = [&](const torch::Tensor& o) {
+    return net.jepa ? net.jepa->encode(net.obs.apply(o)) : net.rssm->encode(net.obs.apply(o));
+  };
+  auto t_predict = [&](const torch::Tensor& s, const torch::Tensor& a) {
+    return net.jepa ? net.jepa->predict(s, net.act.apply(a)) : net.rssm->predict(s, a);
+  };
+
+  // Encode: the core sees the raw observation.
+  std::vector<float> z(static_cast<std::size_t>(n * lat)), z_next(z.size());
+  for (int r = 0; r < n; ++r)
+    model->encode(&demos.observations[static_cast<std::size_t>(start[static_cast<std::size_t>(r)] * kObs)],
+                  &z[static_cast<std::size_t>(r * lat)]);
+  torch::Tensor ts = t_encode(rows(demos.observations, kObs, start));
+  CHECK(rel_err(z, ts) < 1e-4);
+  ts = torch::tensor(z).reshape({n, lat});  // both continue from the same state
+
+  int flips = 0;
+  double worst = 0;
+  for (int k = 0; k < horizon; ++k) {
+    std::vector<int> at;
+    for (int r : start) at.push_back(r + k);
+    const torch::Tensor a = rows(demos.actions, kAct, at);
+    const std::vector<float> a_raw = to_vec(a);
+    model->predict(n, z.data(), lat, a_raw.data(), kAct, z_next.data(), lat);
+    ts = t_predict(ts, a);
+    const double e = rel_err(z_next, ts);
+    worst = std::max(worst, e);
+    if (k == 0) CHECK(e < 1e-4);  // one predictor step
+    if (net.rssm) {  // the one-hot part must agree exactly (argmax prior)
+      const int deter = static_cast<int>(file.view.dims[dc::kDimDeter]);
+      const std::vector<float> tz = to_vec(ts);
+      for (int r = 0; r < n; ++r)
+        for (int i = deter; i < lat; ++i)
+          flips += z_next[static_cast<std::size_t>(r * lat + i)] != tz[static_cast<std::size_t>(r * lat + i)];
+    }
+    z = z_next;
+  }
+  CHECK(worst < 1e-4);  // the whole 10-step dream
+  CHECK(flips == 0);
+  MESSAGE(kind << ": worst relative error over a " << horizon << "-step dream " << worst);
+  std::remove(path.c_str());
+}
+
+}  // namespace
+
+TEST_CASE("wm: the core's float models reproduce the exported torch models (encode, step, 10-step dream)") {
+  check_equivalence<dc::JepaModel<Caps>>("lewm");
+  check_equivalence<dc::JepaModel<Caps>>("ebjepa");
+  check_equivalence<dc::RssmModel<Caps>>("rssm");
+}
+
+TEST_CASE("wm: same seed and threads give the same file, another seed another; the config is in the file") {
+  const dc::sim::DemoSet demos = synthetic_demos(4, 40, 5);
+  for (const std::string kind : {"lewm", "rssm"}) {
+    std::string error;
+    WmReport r1, r2, r3;
+    WmConfig c = small_config(kind, 20);
+    REQUIRE(dc::train::train_world_model(demos, "synthetic", c, "test_wm_det_a.dcm", &r1, &error));
+    REQUIRE(dc::train::train_world_model(demos, "synthetic", c, "test_wm_det_b.dcm", &r2, &error));
+    c.seed = 8;
+    REQUIRE(dc::train::train_world_model(demos, "synthetic", c, "test_wm_det_c.dcm", &r3, &error));
+    const std::vector<char> a = read_all("test_wm_det_a.dcm"), b = read_all("test_wm_det_b.dcm"),
+                            cc = read_all("test_wm_det_c.dcm");
+    CHECK(!a.empty());
+    CHECK(a == b);
+    CHECK(a != cc);
+    dc::train::LoadedModel m;
+    REQUIRE(dc::train::load_model_file("test_wm_det_a.dcm", &m, &error));
+    const std::string meta(m.view.metadata, m.view.metadata_size);
+    CHECK(meta.find("\"kind\":\"" + kind + "\"") != std::string::npos);
+    CHECK(meta.find("\"task\":\"synthetic_first_order\"") != std::string::npos);
+    CHECK(meta.find("\"seed\":7") != std::string::npos);
+    for (const char* f : {"test_wm_det_a.dcm", "test_wm_det_b.dcm", "test_wm_det_c.dcm"}) std::remove(f);
+  }
+}
+
+TEST_CASE("wm: the training loss falls for every kind (300 steps on a synthetic plant)") {
+  const dc::sim::DemoSet demos = synthetic_demos(12, 80, 11);
+  for (const std::string kind : {"lewm", "ebjepa", "rssm"}) {
+    WmConfig c = small_config(kind, 300);
+    c.csv = "test_wm_loss_" + kind + ".csv";
+    WmReport rep;
+    std::string error;
+    REQUIRE_MESSAGE(dc::train::train_world_model(demos, "synthetic", c, "", &rep, &error), error);
+    // Columns: the train terms, then the same on the validation episodes.
+    const std::size_t val_loss = rep.terms.size() / 2;
+    std::vector<double> first, last;
+    {
+      // Re-read the CSV: rows of step, terms...
+      std::ifstream f(c.csv);
+      std::string line;
+      std::getline(f, line);
+      std::vector<std::vector<double>> table;
+      while (std::getline(f, line)) {
+        std::vector<double> row;
+        std::size_t p = 0;
+        while (p <= line.size()) {
+          const std::size_t q = std::min(line.find(',', p), line.size());
+          row.push_back(std::stod(line.substr(p, q - p)));
+          p = q + 1;
+        }
+        table.push_back(row);
+      }
+      REQUIRE(table.size() == 30);
+      for (int i = 0; i < 5; ++i) first.push_back(table[static_cast<std::size_t>(i)][1]);
+      for (int i = 25; i < 30; ++i) last.push_back(table[static_cast<std::size_t>(i)][1]);
+      const double v0 = table.front()[1 + val_loss], v1 = table.back()[1 + val_loss];
+      MESSAGE(kind << ": val loss " << v0 << " -> " << v1);
+      CHECK(v1 < v0);
+    }
+    const double head = (first[0] + first[1] + first[2] + first[3] + first[4]) / 5;
+    const double tail = (last[0] + last[1] + last[2] + last[3] + last[4]) / 5;
+    MESSAGE(kind << ": mean train loss, first 50 steps " << head << ", last 50 steps " << tail);
+    // Ratios measured when this was written: lewm 0.10, ebjepa 0.52, rssm 0.28 (its
+    // free bits floor dyn and rep at 1 nat); the limits leave margin for numerics yet
+    // fail a pipeline that stops learning.
+    const double limit = kind == "ebjepa" ? 0.8 : 0.5;
+    CHECK(tail < limit * head);
+    // A JEPA's dreams beat "no motion" on the validation episodes. (Not asserted for the
+    // RSSM: its encodings have h = 0 while dreams carry h, docs/world-models.md.)
+    MESSAGE(kind << ": dream " << rep.dream_dist << ", no motion " << rep.static_dist);
+    if (kind != "rssm") CHECK(rep.dream_dist < rep.static_dist);
+    std::remove(c.csv.c_str());
+  }
+}
