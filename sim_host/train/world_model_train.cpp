@@ -29,7 +29,7 @@ constexpr double kVicStdWeight = 1.0, kVicCovWeight = 1.0;
 constexpr int kSigregKnots = 17;
 constexpr double kSigregTMax = 3.0;
 constexpr int kCandidates = 8;            // dream-quality pick test: recorded + 7 offsets
-constexpr double kCandidateOffset = 0.1;  // offset sigma in units of the action std
+constexpr double kCandidateOffset = 0.5;  // offset sigma in units of the action std
 
 bool is_jepa(const std::string& kind) { return kind == "lewm" || kind == "ebjepa"; }
 
@@ -122,7 +122,7 @@ bool prepare(const sim::DemoSet& d, const WmConfig& cfg, Rng* rng, Data* out, st
   out->act_raw = torch::from_blob(const_cast<float*>(d.actions.data()), {steps, d.action_dim}, torch::kFloat).clone();
   out->obs_n = out->obs.apply(obs);
   out->act_n = out->act.apply(out->act_raw);
-  const Index window = is_jepa(cfg.kind) ? 2 : cfg.seq_len;
+  const Index window = is_jepa(cfg.kind) ? 1 + cfg.rollout : cfg.seq_len;
   out->train_starts = window_starts(d, out->train_eps, window);
   out->val_starts = window_starts(d, out->val_eps, window);
   out->val_dream_starts = window_starts(d, out->val_eps, cfg.dream_steps + 1);
@@ -191,13 +191,20 @@ struct JepaTerms {
 
 JepaTerms jepa_loss(const JepaNet& net, const WmConfig& cfg, const Tensor& dirs, const Data& data,
                     const Tensor& idx) {
-  const Index b = idx.size(0);
-  const Tensor o = torch::cat({data.obs_n.index_select(0, idx), data.obs_n.index_select(0, idx + 1)}, 0);
-  const Tensor z = net.encode(o);
-  const Tensor z0 = z.narrow(0, 0, b), target = z.narrow(0, b, b).detach();  // stop-gradient target
+  // rollout = 1: SPEC's one-step loss on (o_t, a_t, o_t+1). rollout = K > 1 (an option):
+  // the predictor is also fed its own output for K steps, each step against sg(e(o_t+k)).
+  const Index b = idx.size(0), k_max = cfg.rollout;
+  const Tensor o = windows(data.obs_n, idx, k_max + 1).transpose(0, 1).reshape({(k_max + 1) * b, -1});
+  const Tensor z = net.encode(o);  // step-major: rows k * b .. k * b + b - 1 are o_t+k
+  const Tensor a = windows(data.act_n, idx, k_max);
   JepaTerms t;
-  t.pred = torch::mse_loss(net.predict(z0, data.act_n.index_select(0, idx)), target);
-  t.reg = cfg.kind == "lewm" ? sigreg(z, dirs) : vicreg(z);
+  Tensor zk = z.narrow(0, 0, b);
+  t.pred = torch::zeros({});
+  for (Index k = 0; k < k_max; ++k) {
+    zk = net.predict(zk, a.select(1, k));
+    t.pred = t.pred + torch::mse_loss(zk, z.narrow(0, (k + 1) * b, b).detach()) / static_cast<double>(k_max);
+  }
+  t.reg = cfg.kind == "lewm" ? sigreg(z.narrow(0, 0, 2 * b), dirs) : vicreg(z.narrow(0, 0, 2 * b));
   t.total = t.pred + cfg.reg_weight * t.reg;
   return t;
 }
@@ -270,8 +277,9 @@ RssmTerms rssm_loss(const RssmNet& net, const Data& data, const Tensor& idx, Ind
 using EncodeFn = std::function<Tensor(const Tensor&)>;            // normalised obs -> latent
 using PredictFn = std::function<Tensor(const Tensor&, const Tensor&)>;  // latent, raw action
 
+// Distances over columns [from, end) of the latent (0: all; the RSSM's z part: deter).
 void dream_quality(const Data& data, const WmConfig& cfg, const EncodeFn& encode, const PredictFn& predict,
-                   Rng* rng, WmReport* rep) {
+                   Index from, Rng* rng, WmReport* rep) {
   torch::NoGradGuard ng;
   const Tensor idx = spread(data.val_dream_starts, 256);
   const Index s = idx.size(0), c = kCandidates;
@@ -281,7 +289,7 @@ void dream_quality(const Data& data, const WmConfig& cfg, const EncodeFn& encode
   offset.select(1, 0).zero_();
   const Tensor z0 = encode(data.obs_n.index_select(0, idx));
   Tensor state = z0.unsqueeze(1).expand({s, c, z0.size(1)}).reshape({s * c, z0.size(1)}).contiguous();
-  double sum = 0, sum_static = 0, picks = 0;
+  double sum = 0, sum_static = 0, picks = 0, sum_part = 0;
   for (Index k = 1; k <= cfg.dream_steps; ++k) {
     const Tensor a = (data.act_raw.index_select(0, idx + k - 1).unsqueeze(1) + offset).reshape({s * c, a_dim});
     state = predict(state, a);
@@ -289,12 +297,16 @@ void dream_quality(const Data& data, const WmConfig& cfg, const EncodeFn& encode
     const Tensor d = (state.reshape({s, c, -1}) - target.unsqueeze(1)).norm(2, -1);  // s x c
     const double mean0 = d.select(1, 0).mean().item<double>();
     sum += mean0;
+    const Index w = state.size(1) - from;
+    sum_part += (state.reshape({s, c, -1}).select(1, 0).narrow(1, from, w) - target.narrow(1, from, w))
+                    .norm(2, -1).mean().item<double>();
     if (k == 1) rep->dream1_dist = mean0;
     sum_static += (z0 - target).norm(2, -1).mean().item<double>();
     picks += (d.argmin(1) == 0).to(torch::kDouble).mean().item<double>();
   }
   rep->dream_dist = sum / cfg.dream_steps;
   rep->static_dist = sum_static / cfg.dream_steps;
+  rep->dream_part_dist = sum_part / cfg.dream_steps;
   rep->pick_rate = picks / cfg.dream_steps;
   const Tensor i = pick(data.val_steps, 4096, rng), j = pick(data.val_steps, 4096, rng);
   rep->random_dist = (encode(data.obs_n.index_select(0, i)) - encode(data.obs_n.index_select(0, j)))
@@ -334,8 +346,8 @@ bool train_world_model(const sim::DemoSet& demos, const std::string& demo_name, 
   }
   if (cfg.batch <= 0) cfg.batch = jepa ? 256 : 16;
   if (cfg.lr <= 0) cfg.lr = jepa ? 1e-3 : 3e-4;
-  if (cfg.steps <= 0 || cfg.log_every <= 0 || cfg.seq_len < 2 || cfg.threads <= 0) {
-    *error = "steps, log-every and threads must be positive, seq-len at least 2";
+  if (cfg.steps <= 0 || cfg.log_every <= 0 || cfg.seq_len < 2 || cfg.threads <= 0 || cfg.rollout < 1) {
+    *error = "steps, log-every, threads and rollout must be positive, seq-len at least 2";
     return false;
   }
   torch::set_num_threads(cfg.threads);
@@ -463,10 +475,11 @@ bool train_world_model(const sim::DemoSet& demos, const std::string& demo_name, 
   // Evaluation in the runtime's terms.
   if (jepa) {
     dream_quality(data, cfg, [&](const Tensor& o) { return jnet->encode(o); },
-                  [&](const Tensor& z, const Tensor& a) { return jnet->predict(z, data.act.apply(a)); }, &rng, rep);
+                  [&](const Tensor& z, const Tensor& a) { return jnet->predict(z, data.act.apply(a)); }, 0, &rng,
+                  rep);
   } else {
     dream_quality(data, cfg, [&](const Tensor& o) { return rnet->encode(o); },
-                  [&](const Tensor& s, const Tensor& a) { return rnet->predict(s, a); }, &rng, rep);
+                  [&](const Tensor& s, const Tensor& a) { return rnet->predict(s, a); }, rnet->deter(), &rng, rep);
   }
 
   // Metadata: the full config, the data provenance, the final terms. No timings (the
@@ -483,11 +496,11 @@ bool train_world_model(const sim::DemoSet& demos, const std::string& demo_name, 
   }
   nlohmann::json loss;
   if (cfg.kind == "lewm")
-    loss = {{"pred", "one-step latent MSE, stop-gradient target"}, {"regulariser", "sigreg"},
+    loss = {{"pred", "latent MSE, stop-gradient target"}, {"rollout", cfg.rollout}, {"regulariser", "sigreg"},
             {"reg_weight", cfg.reg_weight}, {"sigreg_dirs", cfg.sigreg_dirs}, {"sigreg_knots", kSigregKnots},
             {"sigreg_t_max", kSigregTMax}};
   else if (cfg.kind == "ebjepa")
-    loss = {{"pred", "one-step latent MSE, stop-gradient target"}, {"regulariser", "vicreg"},
+    loss = {{"pred", "latent MSE, stop-gradient target"}, {"rollout", cfg.rollout}, {"regulariser", "vicreg"},
             {"reg_weight", cfg.reg_weight}, {"std_weight", kVicStdWeight}, {"cov_weight", kVicCovWeight}};
   else
     loss = {{"prediction", 0.0}, {"dyn", kDynWeight}, {"rep", kRepWeight}, {"barlow", kBarlowWeight},
@@ -532,7 +545,9 @@ bool train_world_model(const sim::DemoSet& demos, const std::string& demo_name, 
         {"static_dist", rep->static_dist},
         {"random_pair_dist", rep->random_dist},
         {"dream_ratio", rep->dream_dist / rep->random_dist},
-        {"pick_rate", rep->pick_rate}}}};
+        {"dream_dist_z", rep->dream_part_dist},
+        {"pick_rate", rep->pick_rate},
+        {"pick_offset_std", kCandidateOffset}}}};
   rep->metadata = meta.dump();
 
   if (!cfg.csv.empty() && !curve.write(cfg.csv, cfg.png, what, error)) return false;
@@ -587,6 +602,8 @@ void add_world_model_command(CLI::App* train) {
   wm->add_option("--reg-weight", cfg->reg_weight, "JEPA regulariser weight")->capture_default_str();
   wm->add_option("--sigreg-dirs", cfg->sigreg_dirs, "SIGReg projections")->capture_default_str();
   wm->add_option("--log-every", cfg->log_every, "Steps per CSV row")->capture_default_str();
+  wm->add_option("--rollout", cfg->rollout, "JEPA: predictor steps in the loss (1 = SPEC's one-step loss)")
+      ->capture_default_str();
   wm->callback([cfg, demos_path, out]() {
     sim::DemoSet demos;
     std::string error;
@@ -608,6 +625,9 @@ void add_world_model_command(CLI::App* train) {
                 "no-motion %.4f; random pairs %.4f; ratio %.3f; pick rate %.3f (chance %.3f)\n",
                 cfg->dream_steps, rep.dream_dist, rep.dream1_dist, rep.static_dist, rep.random_dist,
                 rep.dream_dist / rep.random_dist, rep.pick_rate, 1.0 / kCandidates);
+    if (cfg->kind == "rssm")
+      std::printf("z part only (the one-hot stochastic state): dream %.4f; ratio %.3f\n", rep.dream_part_dist,
+                  rep.dream_part_dist / rep.random_dist);
     if (!cfg->csv.empty()) std::printf("curves: %s%s%s\n", cfg->csv.c_str(), cfg->png.empty() ? "" : ", ", cfg->png.c_str());
   });
 }

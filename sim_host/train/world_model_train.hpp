@@ -24,6 +24,7 @@ struct WmConfig {
   int steps = 3000;
   int batch = 0;     // 0: 256 transitions (JEPA), 16 sequences (RSSM)
   int seq_len = 16;  // RSSM training sequences
+  int rollout = 1;   // JEPA predictor steps in the loss (1: SPEC's one-step loss)
   double lr = 0.0;   // 0: 1e-3 (JEPA), 3e-4 (RSSM)
   double grad_clip = 10.0;
   std::uint64_t seed = 1;
@@ -49,6 +50,7 @@ struct WmReport {
   double dream1_dist = 0;   // step 1 only
   double static_dist = 0;   // ||e(o_t) - e(o_t+k)||: a model that predicts no motion
   double random_dist = 0;   // mean ||e(o_i) - e(o_j)|| over random pairs
+  double dream_part_dist = 0;  // RSSM: the same over the z part only (encodings have h = 0)
   double pick_rate = 0;     // the recorded-action dream nearest among 8 candidates (see doc)
   std::string metadata;     // the JSON written into the file
   int first_logged_rows = 0;
