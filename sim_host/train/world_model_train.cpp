@@ -619,8 +619,11 @@ void add_world_model_command(CLI::App* train) {
     }
     std::printf("%s: %s world model, %d steps in %.1f s (%.1f s per 1000 steps, %d threads)\n", out->c_str(),
                 cfg->kind.c_str(), cfg->steps, rep.seconds, rep.ms_per_1000 / 1000.0, cfg->threads);
-    std::printf("one-step prediction loss: train %.5f  val %.5f (%s)\n", rep.train_pred, rep.val_pred,
-                cfg->kind == "rssm" ? "KL(q||p), nats" : "latent MSE");
+    std::printf("%s prediction loss: train %.5f  val %.5f (%s)\n",
+                cfg->kind != "rssm" && cfg->rollout > 1 ? "rollout" : "one-step", rep.train_pred, rep.val_pred,
+                cfg->kind == "rssm"   ? "KL(q||p), nats"
+                : cfg->rollout > 1 ? "latent MSE, mean over the rollout steps"
+                                   : "latent MSE");
     std::printf("dream (%d steps, recorded actions) vs encoded observations: %.4f; step 1 %.4f; "
                 "no-motion %.4f; random pairs %.4f; ratio %.3f; pick rate %.3f (chance %.3f)\n",
                 cfg->dream_steps, rep.dream_dist, rep.dream1_dist, rep.static_dist, rep.random_dist,

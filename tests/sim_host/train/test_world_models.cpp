@@ -39,6 +39,7 @@ using dc::train::WmReport;
 
 //                         N   H  A   O   Z    W
 using Caps = dc::Capacity<8, 16, 4, 16, 64, 128>;
+using DefaultCaps = dc::Capacity<8, 16, 4, 16, 384, 768>;  // the trainer's default sizes
 constexpr int kObs = 8, kAct = 3;
 
 // A small first-order plant: joint targets a (a random walk that leaves [-1, 1], so the
@@ -141,14 +142,14 @@ std::vector<float> to_vec(const torch::Tensor& t) {
 // Trains `kind` briefly, exports, binds the core model and compares encode, one predict
 // step and a 10-step dream of 8 candidates (the recorded actions of 8 episode starts).
 template <class Model>
-void check_equivalence(const std::string& kind) {
+void check_equivalence(const WmConfig& cfg) {
+  const std::string kind = cfg.kind;
   const dc::sim::DemoSet demos = synthetic_demos(8, 60, 3);
   const std::string path = "test_wm_equiv_" + kind + ".dcm";
   WmReport rep;
   TrainedWm net;
   std::string error;
-  REQUIRE_MESSAGE(dc::train::train_world_model(demos, "synthetic", small_config(kind, 60), path, &rep, &error, &net),
-                  error);
+  REQUIRE_MESSAGE(dc::train::train_world_model(demos, "synthetic", cfg, path, &rep, &error, &net), error);
   // The normalisation is far from identity: folding is exercised.
   CHECK(net.obs.mean.abs().max().item<float>() > 1.0f);
   CHECK(net.obs.std.min().item<float>() < 0.5f);
@@ -208,9 +209,30 @@ void check_equivalence(const std::string& kind) {
 }  // namespace
 
 TEST_CASE("wm: the core's float models reproduce the exported torch models (encode, step, 10-step dream)") {
-  check_equivalence<dc::JepaModel<Caps>>("lewm");
-  check_equivalence<dc::JepaModel<Caps>>("ebjepa");
-  check_equivalence<dc::RssmModel<Caps>>("rssm");
+  check_equivalence<dc::JepaModel<Caps>>(small_config("lewm", 60));
+  check_equivalence<dc::JepaModel<Caps>>(small_config("ebjepa", 60));
+  check_equivalence<dc::RssmModel<Caps>>(small_config("rssm", 60));
+}
+
+TEST_CASE("wm: the same at the trainer's default sizes (briefly trained)") {
+  auto defaults = [](const std::string& kind) {
+    WmConfig c = small_config(kind, 10);
+    const WmConfig d;
+    c.hidden = d.hidden;
+    c.embed = d.embed;
+    c.latent = d.latent;
+    c.action_hidden = d.action_hidden;
+    c.action_embed = d.action_embed;
+    c.pred_hidden = d.pred_hidden;
+    c.deter = d.deter;
+    c.cats = d.cats;
+    c.classes = d.classes;
+    c.blocks = d.blocks;
+    c.batch = 32;
+    return c;
+  };
+  check_equivalence<dc::JepaModel<DefaultCaps>>(defaults("lewm"));
+  check_equivalence<dc::RssmModel<DefaultCaps>>(defaults("rssm"));
 }
 
 TEST_CASE("wm: same seed and threads give the same file, another seed another; the config is in the file") {
