@@ -9,7 +9,7 @@ packages=(
   g++-aarch64-linux-gnu qemu-user
   gcc-arm-none-eabi libnewlib-arm-none-eabi libstdc++-arm-none-eabi-newlib qemu-system-arm
   valgrind
-  libmujoco-dev libtorch-dev libcli11-dev nlohmann-json3-dev gnuplot-nox
+  libmujoco-dev libtorch-dev libopenblas0-pthread libcli11-dev nlohmann-json3-dev gnuplot-nox
 )
 
 missing=()

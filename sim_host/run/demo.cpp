@@ -77,7 +77,7 @@ int run_demo(const DemoOptions& o) {
   const std::string png = o.out_dir + "/success_vs_n.png", gp = o.out_dir + "/success_vs_n.gp";
   {
     std::ofstream g(gp);
-    g << "set terminal png size 900,600\nset output '" << png << "'\nset termoption noenhanced\n"
+    g << "set terminal png noenhanced size 900,600\nset output '" << png << "'\n"
       << "set title '" << o.task << ": success vs N (sigma " << o.sigma << ", backlash " << o.backlash_deg
       << " deg, " << o.episodes << " episodes, 95% Wilson intervals)'\n"
       << "set xlabel 'candidates N'\nset ylabel 'success rate'\nset yrange [0:1]\nset xrange [0:22]\nset grid\n"

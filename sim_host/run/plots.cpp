@@ -48,8 +48,8 @@ bool write_plots(const std::string& dir, const TaskSpec& spec, const EpisodeResu
   const std::string gp = dir + "/plots.gp";
   {
     std::ofstream g(gp);
-    g << "set datafile separator ','\nset key top left\nset grid\nset termoption noenhanced\n"
-      << "set terminal png size 1000,600\n";
+    g << "set datafile separator ','\nset key top left\nset grid\n"
+      << "set terminal png noenhanced size 1000,600\n";
     if (t > 0 && cmd > 0 && meas > 0) {
       g << "set output '" << dir << "/servo.png'\n"
         << "set title '" << spec.name << ": servo goal vs measured (" << (r.success ? "success" : r.failure) << ")'\n"

@@ -52,8 +52,8 @@ bool LossCurve::write(const std::string& csv, const std::string& png, const std:
   const std::string gp = png + ".gp";
   {
     std::ofstream g(gp);
-    g << "set datafile separator ','\nset key top right\nset grid\nset termoption noenhanced\n"
-      << "set terminal png size 1000,600\nset output '" << png << "'\nset title '" << title << "'\n"
+    g << "set datafile separator ','\nset key top right\nset grid\n"
+      << "set terminal png noenhanced size 1000,600\nset output '" << png << "'\nset title '" << title << "'\n"
       << "set xlabel 'step'\nset ylabel 'loss'\nset logscale y\nplot ";
     for (std::size_t c = 0; c < columns_.size(); ++c)
       g << (c ? ", " : "") << "'" << csv << "' every ::1 using 1:" << c + 2 << " with lines title '" << columns_[c] << "'";
