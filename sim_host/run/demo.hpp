@@ -20,7 +20,7 @@ struct DemoOptions {
   double sigma = 0.2;
   double backlash_deg = 1.0;
   int delay = 1;
-  std::string out_dir = "demo_out";  // table.txt, results.json, success_vs_n.png
+  std::string out_dir = "demo_out";  // results.json, success_vs_n.png
 };
 
 // 0 on success; prints the table on stdout and the PNG path last.
