@@ -7,6 +7,7 @@
 #include <memory>
 #include <mutex>
 #include <thread>
+#include <unistd.h>
 #include <vector>
 
 #include "dreamchunk/capacity.hpp"
@@ -134,10 +135,11 @@ class CycleSource : public firmware::ActionSource {
 
 template <class Model>
 bool run_all(const std::string& task_name, const EvalConfig& cfg, const ModelView& wm_view, const ModelView& pol_view,
-             const CycleConfig& cycle_config, Totals* totals, double* match_us, std::string* error) {
+             const CycleConfig& cycle_config, int latent_dim, Totals* totals, double* match_us, std::string* error) {
   std::atomic<int> next{0}, done{0}, successes{0};
   std::mutex mutex;
   std::string first_error;
+  const bool tty = isatty(2) != 0;
   auto worker = [&](Totals* out) {
     auto model = std::make_unique<Model>();
     policy::FlowPolicy pol;
@@ -180,9 +182,10 @@ bool run_all(const std::string& task_name, const EvalConfig& cfg, const ModelVie
         ++source.totals_.failures[s.failed ? s.failure : "timeout"];
       }
       const int d = ++done;
-      if (cfg.progress) {
+      // A live line on a terminal; in a log only the last one.
+      if (cfg.progress && (tty || d == cfg.episodes)) {
         std::lock_guard<std::mutex> lock(mutex);
-        std::fprintf(stderr, "\reval %s %s N=%d: %d/%d episodes, success %d   ", task_name.c_str(),
+        std::fprintf(stderr, "%seval %s %s N=%d: %d/%d episodes, success %d   ", tty ? "\r" : "", task_name.c_str(),
                      eval_method_name(cfg.method), cycle_config.candidates, d, cfg.episodes, successes.load());
         if (d == cfg.episodes) std::fprintf(stderr, "\n");
       }
@@ -201,15 +204,15 @@ bool run_all(const std::string& task_name, const EvalConfig& cfg, const ModelVie
   for (const Totals& p : parts) totals->add(p);
   // One match over the N dreams of a phase, alone: the matcher's share of end_tick.
   {
-    const int n = cycle_config.candidates, dim = 256;
+    const int n = cycle_config.candidates, dim = latent_dim;
     std::vector<float> z(static_cast<std::size_t>(dim), 0.5f), col(static_cast<std::size_t>(n * dim));
     for (std::size_t i = 0; i < col.size(); ++i) col[i] = static_cast<float>(i % 17) * 0.1f;
     Pcg32 rng(1);
     const int reps = 2000;
-    int sink = 0;
+    volatile int sink = 0;  // keeps the loop
     const Clock::time_point t0 = Clock::now();
-    for (int r = 0; r < reps; ++r) sink += match_latent(z.data(), col.data(), dim, n, dim, cycle_config.selection, rng).chosen;
-    *match_us = us_since(t0) / reps + 0.0 * sink;
+    for (int r = 0; r < reps; ++r) sink = sink + match_latent(z.data(), col.data(), dim, n, dim, cycle_config.selection, rng).chosen;
+    *match_us = us_since(t0) / reps;
   }
   return true;
 }
@@ -263,10 +266,13 @@ bool run_eval(const std::string& task_name, const EvalConfig& cfg, EvalResult* r
   Totals totals;
   double match_us = 0.0;
   bool ok = false;
+  const ModelDims& wd = wm.view.dims;
+  const int latent = wm.view.kind == ModelKind::kRssm ? static_cast<int>(wd[kDimDeter] + wd[kDimStochCats] * wd[kDimStochClasses])
+                                                      : static_cast<int>(wd[kDimLatent]);
   if (wm.view.kind == ModelKind::kJepa)
-    ok = run_all<JepaModel<EvalCaps>>(task_name, cfg, wm.view, pol.view, c, &totals, &match_us, error);
+    ok = run_all<JepaModel<EvalCaps>>(task_name, cfg, wm.view, pol.view, c, latent, &totals, &match_us, error);
   else if (wm.view.kind == ModelKind::kRssm)
-    ok = run_all<RssmModel<EvalCaps>>(task_name, cfg, wm.view, pol.view, c, &totals, &match_us, error);
+    ok = run_all<RssmModel<EvalCaps>>(task_name, cfg, wm.view, pol.view, c, latent, &totals, &match_us, error);
   else
     *error = cfg.wm_file + ": not a world model (wrong_model_kind)";
   if (!ok) return false;
