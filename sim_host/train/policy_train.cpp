@@ -178,7 +178,8 @@ bool train_policy(const sim::DemoSet& demos, const PolicyTrainConfig& cfg, const
   std::mt19937_64 gen(cfg.seed);
   const int64_t n_train = train.obs.size(0), n_val_rows = val.obs.size(0);
   std::uniform_int_distribution<int64_t> pick(0, n_train - 1);
-  // A fixed validation subset and fixed flow noise for it: comparable across steps.
+  // A fixed validation subset; its tau and eps are drawn anew at each estimate, so the
+  // curve carries some sampling noise. (Normalisation statistics come from all episodes.)
   const int64_t val_rows = std::min<int64_t>(n_val_rows, 2048);
   const torch::Tensor val_idx = torch::arange(val_rows);
   LossCurve curve({"train_fm", "val_fm"});
