@@ -33,14 +33,6 @@ using namespace dc::sim;
 
 namespace {
 
-std::uint64_t episode_seed(std::uint64_t seed, int index) {
-  // splitmix64 of (seed, index): independent, reproducible episode seeds.
-  std::uint64_t z = seed * 0x9E3779B97F4A7C15ULL + static_cast<std::uint64_t>(index) + 1;
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
-  return z ^ (z >> 31);
-}
-
 class Progress {
  public:
   Progress(std::string what, int total) : what_(std::move(what)), total_(total), tty_(isatty(2) != 0) {}
@@ -76,7 +68,7 @@ std::vector<EpisodeResult> run_all(const std::string& task_name, const EpisodeCo
     std::unique_ptr<Expert> expert = make_expert(task_name);
     for (int i = next++; i < episodes; i = next++) {
       EpisodeConfig c = base;
-      c.seed = episode_seed(seed, i);
+      c.seed = episode_seed(seed, static_cast<std::uint64_t>(i));
       results[static_cast<std::size_t>(i)] = run_episode(*task, *expert, c);
       successes += results[static_cast<std::size_t>(i)].success;
       progress.update(++done, successes);

@@ -40,6 +40,10 @@ struct EpisodeResult {
 
 EpisodeResult run_episode(SimTask& task, Expert& expert, const EpisodeConfig& config);
 
+// splitmix64 of (seed, index): independent, reproducible seeds for the episodes of a run
+// (and for the streams within one), whatever the thread count.
+std::uint64_t episode_seed(std::uint64_t seed, std::uint64_t index);
+
 // Plays, open loop, the actions the expert would take over the next `horizon` ticks in
 // a clean copy of the task (no action noise, no backlash), then plans again.
 class OpenLoopExpert : public firmware::ActionSource {

@@ -29,14 +29,6 @@ using Clock = std::chrono::steady_clock;
 
 double us_since(Clock::time_point t0) { return std::chrono::duration<double, std::micro>(Clock::now() - t0).count(); }
 
-// splitmix64: independent episode seeds (as the sim command).
-std::uint64_t mix(std::uint64_t seed, std::uint64_t index) {
-  std::uint64_t z = seed * 0x9E3779B97F4A7C15ULL + index + 1;
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
-  return z ^ (z >> 31);
-}
-
 struct Totals {
   int successes = 0, steps = 0;
   std::map<std::string, int> failures;
@@ -153,10 +145,10 @@ bool run_all(const std::string& task_name, const EvalConfig& cfg, const ModelVie
     }
     CycleSource<Model> source(model.get(), &pol);
     for (int i = next++; i < cfg.episodes; i = next++) {
-      const std::uint64_t seed = mix(cfg.seed, static_cast<std::uint64_t>(i));
+      const std::uint64_t seed = episode_seed(cfg.seed, static_cast<std::uint64_t>(i));
       CycleConfig c = cycle_config;
-      c.seed = mix(seed, 1);  // the Random Switch generator
-      const Error ce = source.start(c, mix(seed, 2));
+      c.seed = episode_seed(seed, 1);  // the Random Switch generator
+      const Error ce = source.start(c, episode_seed(seed, 2));
       if (ce != Error::kOk) {
         std::lock_guard<std::mutex> lock(mutex);
         first_error = std::string("cycle configuration: ") + error_name(ce);

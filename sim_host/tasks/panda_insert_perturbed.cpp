@@ -187,11 +187,11 @@ class InsertExpert final : public Expert {
     double max_step = 0.03;
     switch (phase_) {
       case Phase::kApproach:
-        set(goal, can[0], can[1], above_z);
+        set_point(goal, can[0], can[1], above_z);
         if (std::hypot(ee[0] - can[0], ee[1] - can[1]) < 0.004 && std::fabs(ee[2] - above_z) < 0.01) phase_ = Phase::kDescend;
         break;
       case Phase::kDescend:
-        set(goal, can[0], can[1], grasp_z);
+        set_point(goal, can[0], can[1], grasp_z);
         max_step = 0.01;
         if (std::hypot(ee[0] - can[0], ee[1] - can[1]) > 0.008) phase_ = Phase::kApproach;  // moved: start over
         if (std::fabs(ee[2] - grasp_z) < 0.004) {
@@ -211,14 +211,14 @@ class InsertExpert final : public Expert {
         break;
       case Phase::kLift:
         grip = kClosed;
-        set(goal, target_[0], target_[1], carry_bottom + kCanHalf + 0.02 + 0.005);
+        set_point(goal, target_[0], target_[1], carry_bottom + kCanHalf + 0.02 + 0.005);
         max_step = 0.02;
         if (!held) phase_ = Phase::kRecover;
         else if (bottom > carry_bottom - 0.005) phase_ = Phase::kTransport;
         break;
       case Phase::kTransport:
         grip = kClosed;
-        set(goal, slot[0] + off[0], slot[1] + off[1], carry_bottom + off[2] + kCanHalf);
+        set_point(goal, slot[0] + off[0], slot[1] + off[1], carry_bottom + off[2] + kCanHalf);
         max_step = 0.025;
         if (!held) phase_ = Phase::kRecover;
         wait_ = (align < 0.003 && speed < 0.008 && bottom > kWallTop + 0.01) ? wait_ + 1 : 0;
@@ -226,7 +226,7 @@ class InsertExpert final : public Expert {
         break;
       case Phase::kInsert:
         grip = kClosed;
-        set(goal, slot[0] + off[0], slot[1] + off[1], kWallTop - 0.04 + kCanHalf + off[2]);
+        set_point(goal, slot[0] + off[0], slot[1] + off[1], kWallTop - 0.04 + kCanHalf + off[2]);
         max_step = 0.01;
         if (!held) phase_ = Phase::kRecover;
         // Off the axis above the opening: back up and re-align.
@@ -241,11 +241,11 @@ class InsertExpert final : public Expert {
         if (++wait_ > 4 && width > kReleasedWidth + 0.003) phase_ = Phase::kRetreat;
         break;
       case Phase::kRetreat:
-        set(goal, target_[0], target_[1], 0.25);
+        set_point(goal, target_[0], target_[1], 0.25);
         break;
       case Phase::kRecover:  // open, rise clear, grasp again
         grip = kOpen;
-        set(goal, target_[0], target_[1], std::fmax(target_[2], can_top + 0.05));
+        set_point(goal, target_[0], target_[1], std::fmax(target_[2], can_top + 0.05));
         if (width > 0.075 && ee[2] > can_top + 0.03) phase_ = Phase::kApproach;
         break;
     }
@@ -267,11 +267,6 @@ class InsertExpert final : public Expert {
   static constexpr double kOpen = 0.08;
   static constexpr double kClosed = 0.0;  // 66 mm can: the fingers saturate at 70 N each
 
-  static void set(double* g, double x, double y, double z) {
-    g[0] = x;
-    g[1] = y;
-    g[2] = z;
-  }
 
   PandaKinematics kin_;
   double rot_[9] = {};

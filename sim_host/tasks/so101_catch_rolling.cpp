@@ -23,6 +23,7 @@
 
 #include "experts/so101_cartesian.hpp"
 #include "experts/so101_kinematics.hpp"
+#include "experts/step_towards.hpp"
 #include "tasks/so101_tasks.hpp"
 
 namespace dc {
@@ -42,18 +43,7 @@ constexpr double kBumpSpeed = 0.10;     // relative speed change rms per bump
 double kHome[4] = {0.0, 0.0, 0.0, 0.0};  // set once from the kinematics (see CatchRolling)
 
 TaskSpec catch_rolling_spec() {
-  TaskSpec s;
-  s.name = "so101_catch_rolling";
-  s.control_hz = 30;
-  s.chunk_length = 30;
-  s.execution_horizon = 30;
-  s.episode_steps = 360;  // 12 s
-  // One normalised action unit per joint: 2 deg on the arm joints, 5 deg on the jaw
-  // (as so101_pick_insert).
-  s.action_scale = {0.0349, 0.0349, 0.0349, 0.0349, 0.0349, 0.0873};
-  s.observation_doc = "q[6] rad (encoders); ball x,y,z m (no velocity); basket x,y m";
-  s.action_doc = "joint position targets[6] rad: shoulder_pan shoulder_lift elbow_flex wrist_flex wrist_roll gripper";
-  return s;
+  return so101_spec("so101_catch_rolling", 360 /* 12 s */, "q[6] rad (encoders); ball x,y,z m (no velocity); basket x,y m");
 }
 
 class CatchRolling final : public So101Task {
@@ -282,7 +272,7 @@ class CatchRollingExpert final : public Expert {
           break;
         }
         if (!have_vel) {
-          set(goal, 0.20, 0.0, kLow);
+          set_point(goal, 0.20, 0.0, kLow);
           break;
         }
         if (speed < 0.02 && on_table) {  // at rest (or nearly) elsewhere: pick it from above
@@ -306,7 +296,7 @@ class CatchRollingExpert final : public Expert {
         // ee so the ball, stopped against the fixed finger's pad, is at the stop point.
         // Down to the catch height only near the spot: moving low, the finger's pad could
         // touch the table and its friction hold the arm back.
-        set(goal, stop_[0] + kStopOffset * heading_[0], stop_[1] + kStopOffset * heading_[1], kCatchZ);
+        set_point(goal, stop_[0] + kStopOffset * heading_[0], stop_[1] + kStopOffset * heading_[1], kCatchZ);
         const double off_spot = std::hypot(goal[0] - ee[0], goal[1] - ee[1]);
         goal[2] = kCatchZ + std::fmin(1.0, std::fmax(0.0, (off_spot - 0.006) / 0.02)) * (kLow - kCatchZ);
         step = 0.006;
@@ -315,8 +305,8 @@ class CatchRollingExpert final : public Expert {
       case Phase::kPickAbove: {
         // Fixed finger 6 mm beyond the ball, along the current closing axis; straight up
         // first when low, not to sweep the ball away.
-        set(goal, ball[0] - (kStopOffset + 0.006) * ax[0], ball[1] - (kStopOffset + 0.006) * ax[1], kLow);
-        if (ee[2] < kLow - 0.012) set(goal, target[0], target[1], kLow);
+        set_point(goal, ball[0] - (kStopOffset + 0.006) * ax[0], ball[1] - (kStopOffset + 0.006) * ax[1], kLow);
+        if (ee[2] < kLow - 0.012) set_point(goal, target[0], target[1], kLow);
         if (speed > 0.04) {
           phase_ = Phase::kTrack;
           have_stop_ = false;
@@ -325,7 +315,7 @@ class CatchRollingExpert final : public Expert {
         break;
       }
       case Phase::kPickDescend:
-        set(goal, ball[0] - (kStopOffset + 0.006) * ax[0], ball[1] - (kStopOffset + 0.006) * ax[1], kCatchZ);
+        set_point(goal, ball[0] - (kStopOffset + 0.006) * ax[0], ball[1] - (kStopOffset + 0.006) * ax[1], kCatchZ);
         step = 0.002;
         if (speed > 0.04) {
           phase_ = Phase::kTrack;
@@ -342,7 +332,7 @@ class CatchRollingExpert final : public Expert {
         break;
       case Phase::kLift:
         jaw = kClosed;
-        set(goal, target[0], target[1], kCarryZ);
+        set_point(goal, target[0], target[1], kCarryZ);
         step = 0.002;
         if (ee[2] - ball[2] > 0.03) {  // the ball did not come along: catch it again
           phase_ = Phase::kTrack;
@@ -354,7 +344,7 @@ class CatchRollingExpert final : public Expert {
       case Phase::kTransport: {
         jaw = kClosed;
         const double off[2] = {ee[0] - ball[0], ee[1] - ball[1]};
-        set(goal, basket[0] + off[0], basket[1] + off[1], kCarryZ);
+        set_point(goal, basket[0] + off[0], basket[1] + off[1], kCarryZ);
         step = 0.004;
         if (ee[2] - ball[2] > 0.03) {  // dropped
           phase_ = Phase::kTrack;
@@ -373,7 +363,7 @@ class CatchRollingExpert final : public Expert {
         break;
       case Phase::kRetreat:
         jaw = kOpen;
-        set(goal, target[0], target[1], kCarryZ);
+        set_point(goal, target[0], target[1], kCarryZ);
         if (!(std::fabs(ball[0] - basket[0]) < kBasketHalf && std::fabs(ball[1] - basket[1]) < kBasketHalf) && on_table) {
           phase_ = Phase::kTrack;  // it bounced out
           have_stop_ = false;
@@ -400,11 +390,6 @@ class CatchRollingExpert final : public Expert {
   static constexpr double kStopOffset = kBallR - 0.0082;
   static constexpr int kHistory = 8;
 
-  static void set(double* g, double x, double y, double z) {
-    g[0] = x;
-    g[1] = y;
-    g[2] = z;
-  }
 
   void remember(const double* ball) {
     for (int i = kHistory - 1; i > 0; --i) {

@@ -16,6 +16,7 @@
 
 #include "experts/so101_cartesian.hpp"
 #include "experts/so101_kinematics.hpp"
+#include "experts/step_towards.hpp"
 #include "tasks/mocap_push.hpp"
 #include "tasks/so101_tasks.hpp"
 
@@ -30,26 +31,12 @@ constexpr double kFixtureTop = 0.025;  // opening height
 constexpr double kInsertedBottom = kFixtureTop - 0.015;
 double kHome[4] = {0.0, 0.0, 0.0, 0.0};  // set once from the kinematics (see PickInsert)
 
-double yaw_of_quat(const double* q) {  // rotation about world z of a body's frame
-  return std::atan2(2.0 * (q[0] * q[3] + q[1] * q[2]), 1.0 - 2.0 * (q[2] * q[2] + q[3] * q[3]));
-}
-
 // World z of the block's long axis: 1 upright, 0 lying on a side.
 double block_uprightness(const double* q) { return 1.0 - 2.0 * (q[1] * q[1] + q[2] * q[2]); }
 constexpr double kToppled = 0.5;  // tilted more than 60 deg
 
 TaskSpec pick_insert_spec() {
-  TaskSpec s;
-  s.name = "so101_pick_insert";
-  s.control_hz = 30;
-  s.chunk_length = 30;
-  s.execution_horizon = 30;
-  s.episode_steps = 450;  // 15 s
-  // One normalised action unit per joint: 2 deg on the arm joints, 5 deg on the jaw.
-  s.action_scale = {0.0349, 0.0349, 0.0349, 0.0349, 0.0349, 0.0873};
-  s.observation_doc = "q[6] rad (encoders); block x,y,z m, block yaw mod 90 deg rad; hole x,y,z m";
-  s.action_doc = "joint position targets[6] rad: shoulder_pan shoulder_lift elbow_flex wrist_flex wrist_roll gripper";
-  return s;
+  return so101_spec("so101_pick_insert", 450 /* 15 s */, "q[6] rad (encoders); block x,y,z m, block yaw mod 90 deg rad; hole x,y,z m");
 }
 
 class PickInsert final : public So101Task {
@@ -205,12 +192,12 @@ class PickInsertExpert final : public Expert {
     const double pick[2] = {block[0] - 0.004 * std::cos(cy), block[1] - 0.004 * std::sin(cy)};
     switch (phase_) {
       case Phase::kApproach:
-        set(goal, pick[0], pick[1], carry_z);
+        set_point(goal, pick[0], pick[1], carry_z);
         servo_.align_closing(q, block_yaw, kPi / 2, 0.5);
         if (near_xy(ee, goal, 0.003) && std::fabs(ee[2] - carry_z) < 0.01) phase_ = Phase::kDescend;
         break;
       case Phase::kDescend:
-        set(goal, pick[0], pick[1], grasp_z);
+        set_point(goal, pick[0], pick[1], grasp_z);
         servo_.align_closing(q, block_yaw, kPi / 2, 0.5);
         if (!near_xy(ee, pick, 0.006)) phase_ = Phase::kApproach;  // pushed it: start over
         if (std::fabs(ee[2] - grasp_z) < 0.003) {
@@ -219,13 +206,13 @@ class PickInsertExpert final : public Expert {
         }
         break;
       case Phase::kClose:
-        set(goal, target[0], target[1], target[2]);
+        set_point(goal, target[0], target[1], target[2]);
         jaw = kClosed;
         if (++wait_ > 12) phase_ = Phase::kLift;
         break;
       case Phase::kLift:
         jaw = kClosed;
-        set(goal, ee[0], ee[1], carry_z);
+        set_point(goal, ee[0], ee[1], carry_z);
         if (ee[2] - block[2] > 0.030) {  // the block did not come along: grasp again
           phase_ = Phase::kApproach;
           break;
@@ -237,7 +224,7 @@ class PickInsertExpert final : public Expert {
         break;
       case Phase::kTransport:
         jaw = kClosed;
-        set(goal, hole[0] + off[0], hole[1] + off[1], carry_z);
+        set_point(goal, hole[0] + off[0], hole[1] + off[1], carry_z);
         servo_.turn_held(q, block_yaw, kPi / 2, 0.5);  // the square block's faces to the hole's
         if (ee[2] - block[2] > 0.030) phase_ = Phase::kApproach;  // dropped
         // Held down (the block caught on the rim, the fingers on a wall) for 1.5 s: let
@@ -259,7 +246,7 @@ class PickInsertExpert final : public Expert {
         break;
       case Phase::kInsert:
         jaw = kClosed;
-        set(goal, hole[0] + off[0], hole[1] + off[1], std::fmax(target[2] - 0.004, kFixtureTop + 0.002));
+        set_point(goal, hole[0] + off[0], hole[1] + off[1], std::fmax(target[2] - 0.004, kFixtureTop + 0.002));
         servo_.turn_held(q, block_yaw, kPi / 2, 0.3);
         if (bottom < best_bottom_ - 0.001) {
           best_bottom_ = bottom;
@@ -277,12 +264,12 @@ class PickInsertExpert final : public Expert {
         }
         break;
       case Phase::kRelease:
-        set(goal, target[0], target[1], target[2]);
+        set_point(goal, target[0], target[1], target[2]);
         jaw = kOpen;
         if (++wait_ > 10) phase_ = Phase::kRetreat;
         break;
       case Phase::kRetreat:
-        set(goal, target[0], target[1], carry_z);
+        set_point(goal, target[0], target[1], carry_z);
         jaw = kOpen;
         // Let go but the block is not in: it missed or came out with the fingers. Again.
         if (align > kHoleHalf - kBlockHalf[0] + 0.001 || bottom > kInsertedBottom + 0.002) phase_ = Phase::kApproach;
@@ -299,15 +286,6 @@ class PickInsertExpert final : public Expert {
   static constexpr double kOpen = 0.7;
   static constexpr double kClosed = -0.17;
 
-  static void set(double* g, double x, double y, double z) {
-    g[0] = x;
-    g[1] = y;
-    g[2] = z;
-  }
-  static bool near(const double* a, const double* b, double tol) {
-    return std::hypot(std::hypot(a[0] - b[0], a[1] - b[1]), a[2] - b[2]) < tol;
-  }
-  static bool near_xy(const double* a, const double* b, double tol) { return std::hypot(a[0] - b[0], a[1] - b[1]) < tol; }
 
   So101CartesianServo servo_;
   Phase phase_ = Phase::kApproach;

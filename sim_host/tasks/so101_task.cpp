@@ -5,6 +5,23 @@
 namespace dc {
 namespace sim {
 
+TaskSpec so101_spec(std::string name, int episode_steps, std::string observation_doc) {
+  TaskSpec s;
+  s.name = std::move(name);
+  s.control_hz = 30;
+  s.chunk_length = 30;
+  s.execution_horizon = 30;
+  s.episode_steps = episode_steps;
+  s.action_scale = {0.0349, 0.0349, 0.0349, 0.0349, 0.0349, 0.0873};
+  s.observation_doc = std::move(observation_doc);
+  s.action_doc = "joint position targets[6] rad: shoulder_pan shoulder_lift elbow_flex wrist_flex wrist_roll gripper";
+  return s;
+}
+
+double yaw_of_quat(const double* q) {
+  return std::atan2(2.0 * (q[0] * q[3] + q[1] * q[2]), 1.0 - 2.0 * (q[2] * q[2] + q[3] * q[3]));
+}
+
 boards::so101::Calibration sim_calibration(const mjModel* m) {
   boards::so101::Calibration cal;
   for (int i = 0; i < So101Plant::kJoints; ++i) {

@@ -76,6 +76,14 @@ class So101Task : public SimTask {
   firmware::ControlLoop<boards::so101::So101Board, kMaxObs, kJoints> loop_;
 };
 
+// The spec every SO-101 task shares (the paper's hardware settings: 30 Hz, chunk 30,
+// execution horizon 30; one normalised action unit is 2 deg on the arm joints and 5 deg on
+// the jaw), with the task's name, episode limit and observation layout.
+TaskSpec so101_spec(std::string name, int episode_steps, std::string observation_doc);
+
+// Rotation about world z of a body frame's quaternion (w, x, y, z).
+double yaw_of_quat(const double* q);
+
 // Calibration of the simulated arm: 0 rad at count 2048, ranges from the model's joints.
 boards::so101::Calibration sim_calibration(const mjModel* m);
 

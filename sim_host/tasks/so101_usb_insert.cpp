@@ -31,6 +31,7 @@
 
 #include "experts/so101_cartesian.hpp"
 #include "experts/so101_kinematics.hpp"
+#include "experts/step_towards.hpp"
 #include "tasks/mocap_push.hpp"
 #include "tasks/so101_tasks.hpp"
 
@@ -50,24 +51,8 @@ constexpr double kLatchTravel = 0.002;     // the latch acts in the last 2 mm
 constexpr double kLatchForce = 10.0;       // N, USB 2.0 minimum extraction force
 double kHome[4] = {0.0, 0.0, 0.0, 0.0};    // set once from the kinematics (see UsbInsert)
 
-double yaw_of_quat(const double* q) {  // rotation about world z of a body's frame
-  return std::atan2(2.0 * (q[0] * q[3] + q[1] * q[2]), 1.0 - 2.0 * (q[2] * q[2] + q[3] * q[3]));
-}
-
 TaskSpec usb_insert_spec() {
-  TaskSpec s;
-  s.name = "so101_usb_insert";
-  s.control_hz = 30;
-  s.chunk_length = 30;
-  s.execution_horizon = 30;
-  s.episode_steps = 450;  // 15 s
-  // One normalised action unit per joint: 2 deg on the arm joints, 5 deg on the jaw (as
-  // so101_pick_insert).
-  s.action_scale = {0.0349, 0.0349, 0.0349, 0.0349, 0.0349, 0.0873};
-  s.observation_doc =
-      "q[6] rad (encoders); plug tip x,y,z m, plug yaw mod 180 deg rad; port B x,y m, opening z m, port B yaw mod 180 deg rad";
-  s.action_doc = "joint position targets[6] rad: shoulder_pan shoulder_lift elbow_flex wrist_flex wrist_roll gripper";
-  return s;
+  return so101_spec("so101_usb_insert", 450 /* 15 s */, "q[6] rad (encoders); plug tip x,y,z m, plug yaw mod 180 deg rad; port B x,y m, opening z m, port B yaw mod 180 deg rad");
 }
 
 class UsbInsert final : public So101Task {
@@ -275,7 +260,7 @@ class UsbInsertExpert final : public Expert {
     const double grip_yaw_err = std::fabs(wrap_period(cy - plug_yaw, kPi));
     switch (phase_) {
       case Phase::kApproach:
-        set(goal, pick[0], pick[1], approach_z);
+        set_point(goal, pick[0], pick[1], approach_z);
         servo_.align_closing(q, plug_yaw, kPi, 0.5);
         if (near_xy(ee, goal, 0.003) && std::fabs(ee[2] - approach_z) < 0.005 && grip_yaw_err < 0.06) {
           phase_ = Phase::kDescend;
@@ -283,7 +268,7 @@ class UsbInsertExpert final : public Expert {
         }
         break;
       case Phase::kDescend:
-        set(goal, pick[0], pick[1], grasp_z);
+        set_point(goal, pick[0], pick[1], grasp_z);
         servo_.align_closing(q, plug_yaw, kPi, 0.5);
         // Moved, or a finger landed on the overmold (the arm stays behind its target):
         // start over.
@@ -295,7 +280,7 @@ class UsbInsertExpert final : public Expert {
         }
         break;
       case Phase::kClose:
-        set(goal, target[0], target[1], target[2]);
+        set_point(goal, target[0], target[1], target[2]);
         jaw = kClosed;
         if (++wait_ > 12) {
           phase_ = Phase::kPull;
@@ -305,7 +290,7 @@ class UsbInsertExpert final : public Expert {
       case Phase::kPull:
         // Straight up, slowly: the latch lets go after a real pull.
         jaw = kClosed;
-        set(goal, target[0], target[1], carry_z);
+        set_point(goal, target[0], target[1], carry_z);
         if (hold > kGraspAbove + 0.008) {  // the plug stayed behind: grasp again
           phase_ = Phase::kApproach;
           break;
@@ -314,7 +299,7 @@ class UsbInsertExpert final : public Expert {
         break;
       case Phase::kTransport:
         jaw = kClosed;
-        set(goal, port[0] + off[0], port[1] + off[1], carry_z);
+        set_point(goal, port[0] + off[0], port[1] + off[1], carry_z);
         servo_.turn_held(q, yaw_err, kPi, 0.5);  // the plug's long side to the port's
         if (std::fabs(hold - kGraspAbove) > 0.008 || std::hypot(off[0], off[1]) > 0.012) {
           phase_ = Phase::kRetreat;  // no longer in the hand
@@ -328,7 +313,7 @@ class UsbInsertExpert final : public Expert {
       case Phase::kSettle:
         // Let the servos' oscillation die down over the port before a 0.7 mm fit.
         jaw = kClosed;
-        set(goal, port[0] + off[0], port[1] + off[1], carry_z);
+        set_point(goal, port[0] + off[0], port[1] + off[1], carry_z);
         servo_.turn_held(q, yaw_err, kPi, 0.3);
         // The executed-action noise jitters the plug by +-1.5 mm: judge the filtered
         // offset; a jump of several mm means the hub moved.
@@ -341,7 +326,7 @@ class UsbInsertExpert final : public Expert {
         break;
       case Phase::kInsert:
         jaw = kClosed;
-        set(goal, port[0] + off[0], port[1] + off[1], insert_z);
+        set_point(goal, port[0] + off[0], port[1] + off[1], insert_z);
         servo_.turn_held(q, yaw_err, kPi, 0.3);
         if (tip[2] < best_tip_ - 0.0005) {
           best_tip_ = tip[2];
@@ -359,14 +344,14 @@ class UsbInsertExpert final : public Expert {
         }
         break;
       case Phase::kRelease:
-        set(goal, target[0], target[1], target[2]);
+        set_point(goal, target[0], target[1], target[2]);
         jaw = kOpen;
         if (++wait_ > 8) phase_ = Phase::kRetreat;
         break;
       case Phase::kRetreat:
         // Up and clear of the plug; if it is anywhere but seated in port B, take it again.
         jaw = kOpen;
-        set(goal, target[0], target[1], std::fmax(approach_z, carry_z));
+        set_point(goal, target[0], target[1], std::fmax(approach_z, carry_z));
         if (!seated_b && ee[2] > approach_z - 0.008) phase_ = Phase::kApproach;
         break;
     }
@@ -382,12 +367,6 @@ class UsbInsertExpert final : public Expert {
   static constexpr double kGraspAbove = kPlugHeight - 0.006;  // ee above the tip when held
   static constexpr int kSettleTicks = 8;
 
-  static void set(double* g, double x, double y, double z) {
-    g[0] = x;
-    g[1] = y;
-    g[2] = z;
-  }
-  static bool near_xy(const double* a, const double* b, double tol) { return std::hypot(a[0] - b[0], a[1] - b[1]) < tol; }
 
   So101CartesianServo servo_;
   Phase phase_ = Phase::kApproach;
