@@ -357,6 +357,7 @@ int main(int argc, char** argv) {
   dm->add_option("--episodes", dopt.episodes, "Episodes per setting")->capture_default_str()->check(CLI::PositiveNumber);
   dm->add_option("--seed", dopt.seed, "Seed; same seed, same table")->capture_default_str();
   dm->add_option("--jobs", dopt.jobs, "Worker threads (results do not depend on it)")->capture_default_str()->check(CLI::PositiveNumber);
+  dm->add_flag("!--no-baselines", dopt.baselines, "DREAM-Chunk rows only (to add another world model)");
   dm->add_option("--out", dopt.out_dir, "Output folder (results.json, success_vs_n.png)")->capture_default_str();
   dm->callback([&]() {
     if (run_demo(dopt) != 0) throw CLI::RuntimeError(1);
