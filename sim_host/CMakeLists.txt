@@ -30,6 +30,7 @@ add_library(dc_sim STATIC
   experts/panda_kinematics.cpp
   run/episode.cpp
   run/plots.cpp
+  run/progress.cpp
   demos/demo_file.cpp
   policy/flow_policy.cpp
   run/eval.cpp

@@ -9,9 +9,7 @@
 #include <ctime>
 #include <iostream>
 #include <map>
-#include <mutex>
 #include <thread>
-#include <unistd.h>
 
 #include <CLI/CLI.hpp>
 #include <mujoco/mujoco.h>
@@ -23,6 +21,7 @@
 #include "train/export.hpp"
 #include "run/eval.hpp"
 #include "run/plots.hpp"
+#include "run/progress.hpp"
 #include "servo_emu/servo_emu_command.hpp"
 #include "tasks/task.hpp"
 #ifdef DC_HAVE_TORCH
@@ -32,30 +31,6 @@
 using namespace dc::sim;
 
 namespace {
-
-class Progress {
- public:
-  Progress(std::string what, int total) : what_(std::move(what)), total_(total), tty_(isatty(2) != 0) {}
-  void update(int done, int successes) {
-    std::lock_guard<std::mutex> lock(mutex_);
-    const int bucket = total_ > 0 ? done * 10 / total_ : 10;
-    if (!tty_ && bucket == last_bucket_ && done != total_) return;
-    last_bucket_ = bucket;
-    const int width = 30, filled = total_ > 0 ? done * width / total_ : width;
-    std::fprintf(stderr, "%s%s [%s%s] %d/%d, success %d%s", tty_ ? "\r" : "", what_.c_str(),
-                 std::string(static_cast<std::size_t>(filled), '#').c_str(),
-                 std::string(static_cast<std::size_t>(width - filled), '.').c_str(), done, total_, successes,
-                 tty_ ? "" : "\n");
-    if (tty_ && done == total_) std::fprintf(stderr, "\n");
-  }
-
- private:
-  std::string what_;
-  int total_;
-  bool tty_;
-  int last_bucket_ = -1;
-  std::mutex mutex_;
-};
 
 // Runs `episodes` episodes on `jobs` threads; results in episode order.
 std::vector<EpisodeResult> run_all(const std::string& task_name, const EpisodeConfig& base, int episodes, int jobs,
@@ -71,7 +46,7 @@ std::vector<EpisodeResult> run_all(const std::string& task_name, const EpisodeCo
       c.seed = episode_seed(seed, static_cast<std::uint64_t>(i));
       results[static_cast<std::size_t>(i)] = run_episode(*task, *expert, c);
       successes += results[static_cast<std::size_t>(i)].success;
-      progress.update(++done, successes);
+      progress.update(++done, "success " + std::to_string(successes.load()));
     }
   };
   std::vector<std::thread> threads;

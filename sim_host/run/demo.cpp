@@ -11,6 +11,7 @@
 #include <nlohmann/json.hpp>
 
 #include "run/eval.hpp"
+#include "run/plots.hpp"
 
 namespace dc {
 namespace sim {
@@ -137,12 +138,12 @@ int run_demo(const DemoOptions& o) {
         << "'' using ($2):(strcol(1) eq 'naive' ? $3 : 1/0):4:5 with yerrorbars pt 7 ps 1.5 title 'naive open loop (N = 1)'";
     g << "\n";
   }
-  const std::string cmd = "gnuplot '" + gp + "' 2> /dev/null";
-  const bool plotted = std::system(cmd.c_str()) == 0;
+  std::string plot_error;
+  const bool plotted = run_gnuplot(gp, true, &plot_error);
   const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   std::printf("%.0f s; results %s/results.json\n", secs, o.out_dir.c_str());
   if (plotted) std::printf("plot: %s\n", png.c_str());
-  else std::printf("plot: not drawn (gnuplot failed: %s)\n", cmd.c_str());
+  else std::printf("plot: not drawn (%s)\n", plot_error.c_str());
   return 0;
 }
 

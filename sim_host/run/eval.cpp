@@ -7,7 +7,6 @@
 #include <memory>
 #include <mutex>
 #include <thread>
-#include <unistd.h>
 #include <vector>
 
 #include "dreamchunk/capacity.hpp"
@@ -17,6 +16,7 @@
 #include "dreamchunk/latent_matcher.hpp"
 #include "dreamchunk/rssm_model.hpp"
 #include "policy/flow_policy.hpp"
+#include "run/progress.hpp"
 #include "train/export.hpp"
 
 namespace dc {
@@ -131,7 +131,9 @@ bool run_all(const std::string& task_name, const EvalConfig& cfg, const ModelVie
   std::atomic<int> next{0}, done{0}, successes{0};
   std::mutex mutex;
   std::string first_error;
-  const bool tty = isatty(2) != 0;
+  char what[96];
+  std::snprintf(what, sizeof what, "eval %s %s N=%d", task_name.c_str(), eval_method_name(cfg.method), cycle_config.candidates);
+  std::unique_ptr<Progress> progress = cfg.progress ? std::make_unique<Progress>(what, cfg.episodes) : nullptr;
   auto worker = [&](Totals* out) {
     auto model = std::make_unique<Model>();
     policy::FlowPolicy pol;
@@ -174,13 +176,7 @@ bool run_all(const std::string& task_name, const EvalConfig& cfg, const ModelVie
         ++source.totals_.failures[s.failed ? s.failure : "timeout"];
       }
       const int d = ++done;
-      // A live line on a terminal; in a log only the last one.
-      if (cfg.progress && (tty || d == cfg.episodes)) {
-        std::lock_guard<std::mutex> lock(mutex);
-        std::fprintf(stderr, "%seval %s %s N=%d: %d/%d episodes, success %d   ", tty ? "\r" : "", task_name.c_str(),
-                     eval_method_name(cfg.method), cycle_config.candidates, d, cfg.episodes, successes.load());
-        if (d == cfg.episodes) std::fprintf(stderr, "\n");
-      }
+      if (progress) progress->update(d, "success " + std::to_string(successes.load()));
     }
     *out = source.totals_;
   };

@@ -70,7 +70,11 @@ bool write_plots(const std::string& dir, const TaskSpec& spec, const EpisodeResu
     }
   }
   files->push_back(gp);
-  const std::string command = "gnuplot '" + gp + "'";
+  return run_gnuplot(gp, false, error);
+}
+
+bool run_gnuplot(const std::string& script, bool quiet, std::string* error) {
+  const std::string command = "gnuplot '" + script + "'" + (quiet ? " 2> /dev/null" : "");
   if (std::system(command.c_str()) != 0) {
     *error = "gnuplot failed (is gnuplot-nox installed?): " + command;
     return false;

@@ -11,6 +11,10 @@
 namespace dc {
 namespace sim {
 
+// Runs `gnuplot SCRIPT` (its stderr kept unless quiet); false with a named error when
+// gnuplot is missing or fails. The one place the host tools call gnuplot.
+bool run_gnuplot(const std::string& script, bool quiet, std::string* error);
+
 bool write_plots(const std::string& dir, const TaskSpec& spec, const EpisodeResult& traced,
                  std::vector<std::string>* files, std::string* error);
 

@@ -4,6 +4,10 @@
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
+#include <memory>
+
+#include "run/plots.hpp"
+#include "run/progress.hpp"
 
 namespace dc {
 namespace train {
@@ -59,23 +63,16 @@ bool LossCurve::write(const std::string& csv, const std::string& png, const std:
       g << (c ? ", " : "") << "'" << csv << "' every ::1 using 1:" << c + 2 << " with lines title '" << columns_[c] << "'";
     g << "\n";
   }
-  const std::string command = "gnuplot '" + gp + "' 2> /dev/null";
-  if (std::system(command.c_str()) != 0) {
-    *error = "gnuplot failed (is gnuplot-nox installed?): " + command;
-    return false;
-  }
+  if (!sim::run_gnuplot(gp, true, error)) return false;
   std::remove(gp.c_str());
   return true;
 }
 
 void print_progress(const std::string& what, int step, int total, const std::string& tail) {
-  const int width = 30;
-  const int filled = total > 0 ? width * step / total : width;
-  std::string bar(static_cast<std::size_t>(filled), '#');
-  bar.resize(width, '.');
-  std::fprintf(stderr, "\r%s [%s] %d/%d  %s", what.c_str(), bar.c_str(), step, total, tail.c_str());
-  if (step >= total) std::fprintf(stderr, "\n");
-  std::fflush(stderr);
+  // One line per training run: a new run (name or length) starts a new line.
+  static std::unique_ptr<sim::Progress> line;
+  if (!line || line->what() != what || line->total() != total) line = std::make_unique<sim::Progress>(what, total);
+  line->update(step, tail);
 }
 
 }  // namespace train
