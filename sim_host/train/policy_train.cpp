@@ -186,13 +186,34 @@ bool train_policy(const sim::DemoSet& demos, const PolicyTrainConfig& cfg, const
   std::vector<int64_t> idx(static_cast<std::size_t>(cfg.batch));
   double running = 0.0;
   int running_n = 0;
+  // Exponential moving average of the weights (what is exported when cfg.ema > 0): the
+  // usual practice for diffusion and flow policies, whose samples the last optimiser
+  // steps' noise otherwise moves about.
+  std::vector<torch::Tensor> params = net->parameters(), ema;
+  if (cfg.ema > 0.0) {
+    torch::NoGradGuard ng;
+    for (const torch::Tensor& p : params) ema.push_back(p.detach().clone());
+  }
+  const int warmup = std::min(500, cfg.steps / 10);
   for (int step = 1; step <= cfg.steps; ++step) {
+    if (cfg.cosine) {
+      // Linear warm-up, then cosine decay to 0 at the last step.
+      const double lr = step <= warmup ? cfg.lr * step / std::max(1, warmup)
+                                       : 0.5 * cfg.lr * (1.0 + std::cos(kPi * (step - warmup) / std::max(1, cfg.steps - warmup)));
+      for (auto& g : opt.param_groups()) static_cast<torch::optim::AdamWOptions&>(g.options()).lr(lr);
+    }
     for (auto& i : idx) i = pick(gen);
     const torch::Tensor bi = torch::from_blob(idx.data(), {cfg.batch}, torch::kInt64).clone();
     opt.zero_grad();
     torch::Tensor loss = fm_loss(net, train, bi, tf);
     loss.backward();
     opt.step();
+    if (cfg.ema > 0.0) {
+      torch::NoGradGuard ng;
+      // The warm-up of the decay keeps the first steps' random weights from lingering.
+      const double d = std::min(cfg.ema, (1.0 + step) / (10.0 + step));
+      for (std::size_t i = 0; i < params.size(); ++i) ema[i].mul_(d).add_(params[i].detach(), 1.0 - d);
+    }
     running += loss.item<double>();
     ++running_n;
     if (step % cfg.log_every == 0 || step == cfg.steps) {
@@ -214,6 +235,15 @@ bool train_policy(const sim::DemoSet& demos, const PolicyTrainConfig& cfg, const
   report->first_loss = curve.head_mean(0, 3);
   report->last_loss = curve.tail_mean(0, 3);
   report->val_loss = curve.tail_mean(1, 3);
+  if (cfg.ema > 0.0) {
+    // Export the averaged weights; the validation loss reported is theirs (mean of 5
+    // estimates, each with fresh tau and noise).
+    torch::NoGradGuard ng;
+    for (std::size_t i = 0; i < params.size(); ++i) params[i].copy_(ema[i]);
+    double vl = 0.0;
+    for (int r = 0; r < 5; ++r) vl += fm_loss(net, val, val_idx, tf).item<double>() / 5.0;
+    report->val_loss = vl;
+  }
   report->train_samples = static_cast<int>(n_train);
   report->val_samples = static_cast<int>(n_val_rows);
   report->seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -249,7 +279,7 @@ bool train_policy(const sim::DemoSet& demos, const PolicyTrainConfig& cfg, const
   meta["demos"] = {{"episodes", demos.episodes.size()}, {"used", episodes.size()}, {"sigma_exposure", demos.sigma_exposure},
                    {"backlash_deg", demos.backlash_deg}, {"seed", demos.seed}};
   meta["config"] = {{"chunk", chunk}, {"hidden", cfg.hidden}, {"time_features", tf}, {"steps", cfg.steps},
-                    {"batch", cfg.batch}, {"lr", cfg.lr}, {"weight_decay", cfg.weight_decay}, {"seed", cfg.seed},
+                    {"batch", cfg.batch}, {"lr", cfg.lr}, {"lr_schedule", cfg.cosine ? "warmup+cosine" : "constant"}, {"ema", cfg.ema}, {"weight_decay", cfg.weight_decay}, {"seed", cfg.seed},
                     {"euler_steps", 5}, {"successful_only", cfg.successful_only}, {"val_fraction", cfg.val_fraction}};
   meta["result"] = {{"train_loss", report->last_loss}, {"val_loss", report->val_loss}, {"train_samples", n_train},
                     {"val_samples", n_val_rows}};
@@ -302,7 +332,9 @@ void add_train_policy_command(CLI::App* train) {
   c->add_option("--out", *out, "Model file to write (kind 3)")->required();
   c->add_option("--steps", cfg->steps, "Optimiser steps")->capture_default_str()->check(CLI::PositiveNumber);
   c->add_option("--batch", cfg->batch, "Batch size")->capture_default_str()->check(CLI::PositiveNumber);
-  c->add_option("--lr", cfg->lr, "AdamW learning rate")->capture_default_str();
+  c->add_option("--lr", cfg->lr, "AdamW learning rate (peak, with the cosine schedule)")->capture_default_str();
+  c->add_option("--ema", cfg->ema, "Decay of the exported weights' moving average (0: the last weights)")->capture_default_str()->check(CLI::Range(0.0, 0.99999));
+  c->add_flag("!--constant-lr", cfg->cosine, "Constant learning rate instead of warm-up + cosine decay");
   c->add_option("--hidden", cfg->hidden, "MLP width")->capture_default_str()->check(CLI::PositiveNumber);
   c->add_option("--chunk", cfg->chunk, "Chunk length H (0: the task's)")->capture_default_str();
   c->add_option("--seed", cfg->seed, "Seed")->capture_default_str();
