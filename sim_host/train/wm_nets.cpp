@@ -36,6 +36,17 @@ torch::Tensor& Params::add(TensorId id, torch::Tensor t) {
   return list_.back().second;
 }
 
+void Params::freeze(TensorId id, torch::Tensor value) {
+  for (auto& e : list_)
+    if (e.first == id) {
+      if (!value.sizes().equals(e.second.sizes()))
+        throw std::runtime_error(std::string("shape mismatch freezing ") + tensor_name(id));
+      e.second = value.detach().to(torch::kFloat).contiguous().clone();  // requires_grad off
+      return;
+    }
+  throw std::out_of_range(std::string("no parameter ") + tensor_name(id));
+}
+
 const torch::Tensor& Params::operator[](TensorId id) const {
   for (const auto& e : list_)
     if (e.first == id) return e.second;
@@ -45,6 +56,13 @@ const torch::Tensor& Params::operator[](TensorId id) const {
 std::vector<torch::Tensor> Params::all() const {
   std::vector<torch::Tensor> v;
   for (const auto& e : list_) v.push_back(e.second);
+  return v;
+}
+
+std::vector<torch::Tensor> Params::trainable() const {
+  std::vector<torch::Tensor> v;
+  for (const auto& e : list_)
+    if (e.second.requires_grad()) v.push_back(e.second);
   return v;
 }
 
@@ -80,13 +98,71 @@ JepaNet::JepaNet(const ModelDims& d, float rms, float ln) : dims(d), rms_eps(rms
   add_layer_norm(&params, TensorId::kPredLnScale, lat);
 }
 
-torch::Tensor JepaNet::encode(const torch::Tensor& obs_n) const {
+torch::Tensor JepaNet::features(const torch::Tensor& obs_n) const {
+  return dense(params, TensorId::kEncW1, dense_norm_silu(params, TensorId::kEncW0, obs_n, rms_eps));
+}
+
+torch::Tensor JepaNet::project(const torch::Tensor& feat) const {
   const Params& p = params;
-  torch::Tensor x = dense_norm_silu(p, TensorId::kEncW0, obs_n, rms_eps);
-  x = dense(p, TensorId::kEncW1, x);
-  x = dense_norm_silu(p, TensorId::kProjW0, x, rms_eps);
-  x = dense(p, TensorId::kProjW1, x);
+  const torch::Tensor x = dense(p, TensorId::kProjW1, dense_norm_silu(p, TensorId::kProjW0, feat, rms_eps));
   return layer_norm(x, p, TensorId::kLatentLnScale, ln_eps);
+}
+
+torch::Tensor JepaNet::encode(const torch::Tensor& obs_n) const { return project(features(obs_n)); }
+
+// ---------------------------------------------------------------------------------------
+// Frozen policy encoder
+
+bool read_policy_features(const ModelView& v, PolicyFeatures* out, std::string* error) {
+  if (v.kind != ModelKind::kFlowPolicy) {
+    *error = "--policy: not a flow-policy file (model kind 3)";
+    return false;
+  }
+  const int obs = static_cast<int>(v.dims[kDimObs]), act = static_cast<int>(v.dims[kDimAction]);
+  const int hid = static_cast<int>(v.dims[kDimHidden]), chunk = static_cast<int>(v.dims[kDimChunk]);
+  const int tf = static_cast<int>(v.dims[kDimTimeFeatures]);
+  const float* w0 = v.tensor(TensorId::kPolW0);
+  const float* b0 = v.tensor(TensorId::kPolB0);
+  const float* n0 = v.tensor(TensorId::kPolNorm0);
+  const float* om = v.tensor(TensorId::kPolObsMean);
+  const float* os = v.tensor(TensorId::kPolObsStd);
+  if (w0 == nullptr || b0 == nullptr || n0 == nullptr || om == nullptr || os == nullptr || obs <= 0 || hid <= 0) {
+    *error = "--policy: the file lacks the first layer or the observation statistics";
+    return false;
+  }
+  const std::int64_t in = obs + static_cast<std::int64_t>(chunk) * act + tf;
+  auto copy = [](const float* p, std::vector<std::int64_t> shape) {
+    return torch::from_blob(const_cast<float*>(p), shape, torch::kFloat).clone();
+  };
+  const torch::Tensor w = copy(w0, {hid, in});
+  // phi(0) = (sin 0, cos 0, ...) = (0, 1, 0, 1, ...), as FlowPolicy::time_features(0).
+  torch::Tensor phi = torch::zeros({tf});
+  for (int j = 0; j < tf / 2; ++j) phi[2 * j + 1] = 1.0;
+  // The constant: W_x 0 + W_tau phi(0), summed in double.
+  const torch::Tensor w_tau = w.narrow(1, obs + static_cast<std::int64_t>(chunk) * act, tf).to(torch::kDouble);
+  out->w = w.narrow(1, 0, obs).contiguous().clone();
+  out->b = (copy(b0, {hid}).to(torch::kDouble) + torch::mv(w_tau, phi.to(torch::kDouble))).to(torch::kFloat);
+  out->norm = copy(n0, {hid});
+  out->obs.mean = copy(om, {obs});
+  out->obs.std = copy(os, {obs});
+  if (!(out->obs.std.min().item<float>() > 0.0f)) {
+    *error = "--policy: non-positive observation std";
+    return false;
+  }
+  out->rms_eps = v.rms_eps;
+  out->hidden = hid;
+  out->chunk = chunk;
+  out->time_features = tf;
+  return true;
+}
+
+void freeze_policy_encoder(JepaNet* net, const PolicyFeatures& f) {
+  const std::int64_t hid = f.hidden;
+  net->params.freeze(TensorId::kEncW0, f.w);
+  net->params.freeze(TensorId::kEncB0, f.b);
+  net->params.freeze(TensorId::kEncNorm0, f.norm);
+  net->params.freeze(TensorId::kEncW1, torch::eye(hid));
+  net->params.freeze(TensorId::kEncB1, torch::zeros({hid}));
 }
 
 torch::Tensor JepaNet::predict(const torch::Tensor& z, const torch::Tensor& act_n) const {

@@ -26,8 +26,11 @@ namespace train {
 class Params {
  public:
   torch::Tensor& add(TensorId id, torch::Tensor t);
+  // Replaces a parameter by a constant (requires_grad off): trainable() leaves it out.
+  void freeze(TensorId id, torch::Tensor value);
   const torch::Tensor& operator[](TensorId id) const;
   std::vector<torch::Tensor> all() const;
+  std::vector<torch::Tensor> trainable() const;  // the ones the optimiser updates
   const std::vector<std::pair<TensorId, torch::Tensor>>& list() const { return list_; }
 
  private:
@@ -53,11 +56,35 @@ class JepaNet {
  public:
   JepaNet(const ModelDims& dims, float rms_eps, float ln_eps);  // init from torch's global RNG
   torch::Tensor encode(const torch::Tensor& obs_n) const;        // B x obs -> B x latent
+  // encode = project(features(o)): enc(o) (B x embed), then LN(proj(.)). The frozen
+  // kind trains on precomputed features (its enc is constant).
+  torch::Tensor features(const torch::Tensor& obs_n) const;
+  torch::Tensor project(const torch::Tensor& feat) const;
   torch::Tensor predict(const torch::Tensor& z, const torch::Tensor& act_n) const;  // one step
   ModelDims dims;
   float rms_eps, ln_eps;
   Params params;
 };
+
+// Frozen policy encoder (SPEC section 2's ablation, docs/world-models.md): the flow
+// policy's first layer (pol.w0 / pol.b0 / pol.norm0, kind 3) restricted to its
+// observation columns, with the noisy-chunk input x at 0 and the flow time tau at 0, so
+// the chunk and time columns add a constant to the bias:
+//   f(o) = SiLU(RMSNorm(W_obs (o - m) / s + b0 + W_x 0 + W_tau phi(0)))
+// = the policy's first hidden activation at its first Euler step with the noise at its
+// mean. (m, s) are the policy's observation statistics.
+struct PolicyFeatures {
+  Normaliser obs;           // pol.obs_mean, pol.obs_std
+  torch::Tensor w, b, norm;  // hidden x obs, hidden (b0 + W_tau phi(0)), hidden
+  float rms_eps = 0;
+  int hidden = 0, chunk = 0, time_features = 0;
+};
+bool read_policy_features(const ModelView& policy, PolicyFeatures* out, std::string* error);
+
+// Makes a JepaNet (hidden = embed = the policy's hidden) the frozen kind: enc.w0/b0/norm0
+// := the policy's features, enc.w1 := identity, enc.b1 := 0, all frozen; proj, the
+// latent LayerNorm, act and pred stay trainable.
+void freeze_policy_encoder(JepaNet* net, const PolicyFeatures& f);
 
 // RSSM (R2-Dreamer style) with a block GRU; the state is [h; z], z flat one-hot.
 class RssmNet {

@@ -28,10 +28,15 @@ constexpr double kDynWeight = 1.0, kRepWeight = 0.1, kBarlowWeight = 1.0, kBarlo
 constexpr double kVicStdWeight = 1.0, kVicCovWeight = 1.0;
 constexpr int kSigregKnots = 17;
 constexpr double kSigregTMax = 3.0;
+// The frozen kind's default SIGReg weight (0: SPEC's plain prediction MSE; see
+// docs/world-models.md for the measurement behind the choice).
+constexpr double kFrozenRegWeight = 0.0;
 constexpr int kCandidates = 8;            // dream-quality pick test: recorded + 7 offsets
 constexpr double kCandidateOffset = 0.5;  // offset sigma in units of the action std
 
-bool is_jepa(const std::string& kind) { return kind == "lewm" || kind == "ebjepa"; }
+// The frozen policy encoder is a JEPA with a constant encoder (wm_nets.hpp).
+bool is_jepa(const std::string& kind) { return kind == "lewm" || kind == "ebjepa" || kind == "frozen"; }
+bool uses_sigreg(const std::string& kind) { return kind == "lewm" || kind == "frozen"; }
 
 // The one random source of the data pipeline (episode split, batches, eval picks).
 class Rng {
@@ -51,6 +56,7 @@ struct Data {
   Tensor obs_n;    // steps x obs, normalised
   Tensor act_raw;  // steps x action
   Tensor act_n;    // steps x action, normalised
+  Tensor feat;     // frozen kind: the constant encoder's output enc(o) of every step
   Normaliser obs, act;
   std::vector<int> train_eps, val_eps;
   std::vector<Index> train_starts, val_starts;  // windows of `window` steps inside one episode
@@ -99,7 +105,9 @@ Normaliser stats(const std::vector<float>& x, int cols, const sim::DemoSet& d, c
   return nz;
 }
 
-bool prepare(const sim::DemoSet& d, const WmConfig& cfg, Rng* rng, Data* out, std::string* error) {
+// obs_stats: if given, the observation normalisation to use (the frozen kind: the policy's).
+bool prepare(const sim::DemoSet& d, const WmConfig& cfg, const Normaliser* obs_stats, Rng* rng, Data* out,
+             std::string* error) {
   const int n = static_cast<int>(d.episodes.size());
   if (n == 0 || d.obs_dim <= 0 || d.action_dim <= 0) {
     *error = "the demonstration file has no episodes";
@@ -116,7 +124,7 @@ bool prepare(const sim::DemoSet& d, const WmConfig& cfg, Rng* rng, Data* out, st
   std::sort(out->train_eps.begin(), out->train_eps.end());
   if (out->val_eps.empty()) out->val_eps = out->train_eps;  // one episode: validate on it
   const Index steps = static_cast<Index>(d.observations.size()) / d.obs_dim;
-  out->obs = stats(d.observations, d.obs_dim, d, out->train_eps);
+  out->obs = obs_stats != nullptr ? *obs_stats : stats(d.observations, d.obs_dim, d, out->train_eps);
   out->act = stats(d.actions, d.action_dim, d, out->train_eps);
   const Tensor obs = torch::from_blob(const_cast<float*>(d.observations.data()), {steps, d.obs_dim}, torch::kFloat).clone();
   out->act_raw = torch::from_blob(const_cast<float*>(d.actions.data()), {steps, d.action_dim}, torch::kFloat).clone();
@@ -194,8 +202,11 @@ JepaTerms jepa_loss(const JepaNet& net, const WmConfig& cfg, const Tensor& dirs,
   // rollout = 1: SPEC's one-step loss on (o_t, a_t, o_t+1). rollout = K > 1 (an option):
   // the predictor is also fed its own output for K steps, each step against sg(e(o_t+k)).
   const Index b = idx.size(0), k_max = cfg.rollout;
-  const Tensor o = windows(data.obs_n, idx, k_max + 1).transpose(0, 1).reshape({(k_max + 1) * b, -1});
-  const Tensor z = net.encode(o);  // step-major: rows k * b .. k * b + b - 1 are o_t+k
+  // Step-major: rows k * b .. k * b + b - 1 are o_t+k. The frozen kind starts from the
+  // precomputed (constant) features: the same values as net.encode(obs_n).
+  const bool frozen = cfg.kind == "frozen";
+  const Tensor o = windows(frozen ? data.feat : data.obs_n, idx, k_max + 1).transpose(0, 1).reshape({(k_max + 1) * b, -1});
+  const Tensor z = frozen ? net.project(o) : net.encode(o);
   const Tensor a = windows(data.act_n, idx, k_max);
   JepaTerms t;
   Tensor zk = z.narrow(0, 0, b);
@@ -204,8 +215,15 @@ JepaTerms jepa_loss(const JepaNet& net, const WmConfig& cfg, const Tensor& dirs,
     zk = net.predict(zk, a.select(1, k));
     t.pred = t.pred + torch::mse_loss(zk, z.narrow(0, (k + 1) * b, b).detach()) / static_cast<double>(k_max);
   }
-  t.reg = cfg.kind == "lewm" ? sigreg(z.narrow(0, 0, 2 * b), dirs) : vicreg(z.narrow(0, 0, 2 * b));
-  t.total = t.pred + cfg.reg_weight * t.reg;
+  const Tensor zr = z.narrow(0, 0, 2 * b);
+  if (cfg.reg_weight == 0.0) {  // logged only (the frozen kind's plain MSE): no graph
+    torch::NoGradGuard ng;
+    t.reg = uses_sigreg(cfg.kind) ? sigreg(zr.detach(), dirs) : vicreg(zr.detach());
+    t.total = t.pred;
+  } else {
+    t.reg = uses_sigreg(cfg.kind) ? sigreg(zr, dirs) : vicreg(zr);
+    t.total = t.pred + cfg.reg_weight * t.reg;
+  }
   return t;
 }
 
@@ -341,8 +359,29 @@ bool train_world_model(const sim::DemoSet& demos, const std::string& demo_name, 
   WmConfig cfg = cfg_in;
   const bool jepa = is_jepa(cfg.kind);
   if (!jepa && cfg.kind != "rssm") {
-    *error = "unknown world-model kind '" + cfg.kind + "' (lewm, ebjepa, rssm)";
+    *error = "unknown world-model kind '" + cfg.kind + "' (lewm, ebjepa, rssm, frozen)";
     return false;
+  }
+  const bool frozen = cfg.kind == "frozen";
+  if (cfg.reg_weight < 0) cfg.reg_weight = frozen ? kFrozenRegWeight : 0.1;
+  PolicyFeatures pf;
+  if (frozen) {
+    if (cfg.policy.empty()) {
+      *error = "--kind frozen needs --policy POLICY.dcm";
+      return false;
+    }
+    LoadedModel pol;
+    if (!load_model_file(cfg.policy, &pol, error)) return false;
+    if (!read_policy_features(pol.view, &pf, error)) return false;
+    if (pol.view.dims[kDimObs] != static_cast<std::uint32_t>(demos.obs_dim)) {
+      *error = "--policy: observation size " + std::to_string(pol.view.dims[kDimObs]) + ", the demos have " +
+               std::to_string(demos.obs_dim);
+      return false;
+    }
+    // The encoder's sizes are the policy's: enc.w0 is its first layer (hidden x obs),
+    // enc.w1 the identity (embed = hidden); proj's hidden is the same file slot.
+    cfg.hidden = cfg.embed = pf.hidden;
+    cfg.rms_eps = pf.rms_eps;
   }
   if (cfg.batch <= 0) cfg.batch = jepa ? 256 : 16;
   if (cfg.lr <= 0) cfg.lr = jepa ? 1e-3 : 3e-4;
@@ -354,7 +393,7 @@ bool train_world_model(const sim::DemoSet& demos, const std::string& demo_name, 
   torch::manual_seed(cfg.seed);
   Rng rng(cfg.seed);
   Data data;
-  if (!prepare(demos, cfg, &rng, &data, error)) return false;
+  if (!prepare(demos, cfg, frozen ? &pf.obs : nullptr, &rng, &data, error)) return false;
 
   ModelDims dims;
   dims[kDimObs] = static_cast<std::uint32_t>(demos.obs_dim);
@@ -382,7 +421,12 @@ bool train_world_model(const sim::DemoSet& demos, const std::string& demo_name, 
   Tensor dirs;
   if (jepa) {
     jnet = std::make_unique<JepaNet>(dims, cfg.rms_eps, cfg.ln_eps);
-    params = jnet->params.all();
+    if (frozen) {
+      freeze_policy_encoder(jnet.get(), pf);
+      torch::NoGradGuard ng;
+      data.feat = jnet->features(data.obs_n);
+    }
+    params = jnet->params.trainable();
     dirs = torch::randn({cfg.latent, cfg.sigreg_dirs});
     dirs = dirs / dirs.norm(2, 0, true);  // fixed unit directions
   } else {
@@ -499,6 +543,11 @@ bool train_world_model(const sim::DemoSet& demos, const std::string& demo_name, 
     loss = {{"pred", "latent MSE, stop-gradient target"}, {"rollout", cfg.rollout}, {"regulariser", "sigreg"},
             {"reg_weight", cfg.reg_weight}, {"sigreg_dirs", cfg.sigreg_dirs}, {"sigreg_knots", kSigregKnots},
             {"sigreg_t_max", kSigregTMax}};
+  else if (frozen)
+    loss = {{"pred", "latent MSE, stop-gradient target"}, {"rollout", cfg.rollout},
+            {"regulariser", cfg.reg_weight > 0 ? "sigreg" : "none (sigreg logged only)"},
+            {"reg_weight", cfg.reg_weight}, {"sigreg_dirs", cfg.sigreg_dirs}, {"sigreg_knots", kSigregKnots},
+            {"sigreg_t_max", kSigregTMax}};
   else if (cfg.kind == "ebjepa")
     loss = {{"pred", "latent MSE, stop-gradient target"}, {"rollout", cfg.rollout}, {"regulariser", "vicreg"},
             {"reg_weight", cfg.reg_weight}, {"std_weight", kVicStdWeight}, {"cov_weight", kVicCovWeight}};
@@ -519,7 +568,8 @@ bool train_world_model(const sim::DemoSet& demos, const std::string& demo_name, 
       {"threads", cfg.threads},
       {"loss", loss},
       {"normalisation",
-       {{"obs", "mean/std of the training episodes folded into enc.w0/enc.b0"},
+       {{"obs", frozen ? "the policy's pol.obs_mean/pol.obs_std folded into enc.w0/enc.b0"
+                       : "mean/std of the training episodes folded into enc.w0/enc.b0"},
         {"action", jepa ? "mean/std folded into act.w0/act.b0"
                         : "none: the GRU sees raw actions through a/max(|a|,1), as the runtime does"},
         {"obs_mean", to_vec(data.obs.mean)},
@@ -548,6 +598,16 @@ bool train_world_model(const sim::DemoSet& demos, const std::string& demo_name, 
         {"dream_dist_z", rep->dream_part_dist},
         {"pick_rate", rep->pick_rate},
         {"pick_offset_std", kCandidateOffset}}}};
+  if (frozen)
+    meta["frozen_encoder"] = {
+        {"policy_file", base_name(cfg.policy)},
+        {"features", "pol.w0 observation columns on the policy-normalised observation, bias pol.b0 + "
+                     "(pol.w0 time columns) phi(0), RMSNorm pol.norm0, SiLU: the policy's first layer at x = 0, tau = 0"},
+        {"frozen", "enc.w0 enc.b0 enc.norm0 (the policy's normalisation folded in); enc.w1 = identity, enc.b1 = 0"},
+        {"trainable", "proj (MLP hidden -> hidden -> latent), latent LayerNorm, act, pred, pred LayerNorm"},
+        {"policy_hidden", pf.hidden},
+        {"policy_chunk", pf.chunk},
+        {"policy_time_features", pf.time_features}};
   rep->metadata = meta.dump();
 
   if (!cfg.csv.empty() && !curve.write(cfg.csv, cfg.png, what, error)) return false;
@@ -576,8 +636,11 @@ void add_world_model_command(CLI::App* train) {
   auto cfg = std::make_shared<WmConfig>();
   auto demos_path = std::make_shared<std::string>();
   auto out = std::make_shared<std::string>();
-  CLI::App* wm = train->add_subcommand("wm", "Train a world model (LeWM, EB-JEPA or RSSM) on demonstrations");
-  wm->add_option("--kind", cfg->kind, "lewm | ebjepa | rssm")->required()->check(CLI::IsMember({"lewm", "ebjepa", "rssm"}));
+  CLI::App* wm = train->add_subcommand("wm", "Train a world model (LeWM, EB-JEPA, RSSM or frozen policy encoder) on demonstrations");
+  wm->add_option("--kind", cfg->kind, "lewm | ebjepa | rssm | frozen (ablation: the policy's features, --policy)")
+      ->required()
+      ->check(CLI::IsMember({"lewm", "ebjepa", "rssm", "frozen"}));
+  wm->add_option("--policy", cfg->policy, "frozen: flow-policy file (kind 3) whose first layer is the encoder");
   wm->add_option("--demos", *demos_path, "Demonstration file (dreamchunk collect)")->required();
   wm->add_option("--out", *out, "Model file to write (.dcm)")->required();
   wm->add_option("--steps", cfg->steps, "Optimiser steps")->capture_default_str();
@@ -599,7 +662,7 @@ void add_world_model_command(CLI::App* train) {
   wm->add_option("--blocks", cfg->blocks, "RSSM GRU blocks")->capture_default_str();
   wm->add_option("--seq-len", cfg->seq_len, "RSSM training sequence length")->capture_default_str();
   wm->add_option("--val-fraction", cfg->val_fraction, "Episodes held out for validation")->capture_default_str();
-  wm->add_option("--reg-weight", cfg->reg_weight, "JEPA regulariser weight")->capture_default_str();
+  wm->add_option("--reg-weight", cfg->reg_weight, "JEPA regulariser weight (default 0.1; frozen: 0, plain MSE)");
   wm->add_option("--sigreg-dirs", cfg->sigreg_dirs, "SIGReg projections")->capture_default_str();
   wm->add_option("--log-every", cfg->log_every, "Steps per CSV row")->capture_default_str();
   wm->add_option("--rollout", cfg->rollout, "JEPA: predictor steps in the loss (1 = SPEC's one-step loss)")

@@ -1,5 +1,5 @@
-// `dreamchunk train wm`: trains a world model of SPEC section 2 (LeWM, EB-JEPA or RSSM)
-// on a demonstration file and exports it to the core's model format, with the training
+// `dreamchunk train wm`: trains a world model of SPEC section 2 (LeWM, EB-JEPA, RSSM, or
+// the frozen-policy-encoder ablation, exported as a JEPA file) on a demonstration file and exports it to the core's model format, with the training
 // config as metadata (docs/world-models.md). No libtorch in this header.
 #pragma once
 
@@ -16,7 +16,8 @@ namespace dc {
 namespace train {
 
 struct WmConfig {
-  std::string kind = "lewm";  // lewm | ebjepa | rssm
+  std::string kind = "lewm";  // lewm | ebjepa | rssm | frozen
+  std::string policy;         // frozen: the flow-policy file whose first layer is the encoder
   // Sizes (defaults for 2 CPU cores and a 30 Hz tick; the paper's are 512 / 256).
   int hidden = 256, embed = 128;
   int latent = 128, action_hidden = 128, action_embed = 128, pred_hidden = 256;  // JEPA
@@ -30,7 +31,7 @@ struct WmConfig {
   std::uint64_t seed = 1;
   int threads = 1;  // 2 is slower while other jobs share the 2 cores (docs/world-models.md)
   double val_fraction = 0.1;  // episodes held out
-  double reg_weight = 0.1;    // JEPA regulariser weight (SIGReg / VICReg)
+  double reg_weight = -1;     // JEPA regulariser weight (SIGReg / VICReg); < 0: the kind's default
   int sigreg_dirs = 256;      // SIGReg random unit directions, fixed at the start (1024 in LeWM)
   int log_every = 25;
   int dream_steps = 29;

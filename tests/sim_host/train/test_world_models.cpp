@@ -1,7 +1,8 @@
 // World-model training (sim_host/train/world_model_train.cpp): the exported file, bound to
 // the core's float models, reproduces the torch forward pass it was trained with
 // (normalisation folded into the first layers); the same seed gives the same file; and
-// the loss of every kind falls on a small synthetic system.
+// the loss of every kind falls on a small synthetic system. The frozen-policy-encoder
+// kind: its encoder is, and stays, the policy's first layer, and it exports as a JEPA.
 // libtorch pulls in glog, whose CHECK* macros would replace doctest's (a failing check
 // would abort the binary): torch first, glog's macros undefined, then doctest.
 #include <torch/torch.h>
@@ -27,7 +28,9 @@
 #include "dreamchunk/capacity.hpp"
 #include "dreamchunk/jepa_model.hpp"
 #include "dreamchunk/rssm_model.hpp"
+#include "policy/flow_policy.hpp"
 #include "train/export.hpp"
+#include "train/policy_train.hpp"
 #include "train/wm_nets.hpp"
 #include "train/world_model_train.hpp"
 
@@ -308,4 +311,196 @@ TEST_CASE("wm: the training loss falls for every kind (300 steps on a synthetic 
     if (kind != "rssm") CHECK(rep.dream_dist < rep.static_dist);
     std::remove(c.csv.c_str());
   }
+}
+
+namespace {
+
+// A small flow policy on the synthetic plant (chunk 4, 4 time features, hidden 32 unless given).
+std::string small_policy(const dc::sim::DemoSet& demos, const std::string& path, int hidden = 32, int steps = 40) {
+  dc::train::PolicyTrainConfig pc;
+  pc.chunk = 4;
+  pc.hidden = hidden;
+  pc.time_features = 4;
+  pc.steps = steps;
+  pc.batch = 64;
+  pc.log_every = 20;
+  pc.seed = 3;
+  pc.progress = false;
+  dc::train::PolicyTrainReport pr;
+  std::string error;
+  REQUIRE_MESSAGE(dc::train::train_policy(demos, pc, path, "", "", &pr, &error), error);
+  return path;
+}
+
+WmConfig frozen_config(const std::string& policy, int steps) {
+  WmConfig c = small_config("frozen", steps);
+  c.policy = policy;
+  return c;
+}
+
+}  // namespace
+
+TEST_CASE("wm: frozen policy encoder exports to a JEPA file the core reproduces") {
+  const dc::sim::DemoSet demos = synthetic_demos(8, 60, 3);
+  std::string pol = small_policy(demos, "test_wm_frozen_policy_a.dcm");
+  check_equivalence<dc::JepaModel<Caps>>(frozen_config(pol, 60));
+  std::remove(pol.c_str());
+  // At the shipped policy's width (512) and the trainer's default JEPA sizes otherwise.
+  pol = small_policy(demos, "test_wm_frozen_policy_512.dcm", 512, 5);
+  WmConfig c = frozen_config(pol, 10);
+  const WmConfig d;
+  c.latent = d.latent;
+  c.action_hidden = d.action_hidden;
+  c.action_embed = d.action_embed;
+  c.pred_hidden = d.pred_hidden;
+  c.batch = 32;
+  check_equivalence<dc::JepaModel<DefaultCaps>>(c);
+  std::remove(pol.c_str());
+}
+
+TEST_CASE("wm: frozen policy encoder: the loss falls, the encoder stays the policy's first layer") {
+  const dc::sim::DemoSet demos = synthetic_demos(12, 80, 11);
+  const std::string pol = small_policy(demos, "test_wm_frozen_policy_b.dcm");
+  WmConfig c = frozen_config(pol, 300);
+  c.csv = "test_wm_loss_frozen.csv";
+  WmReport rep;
+  TrainedWm net;
+  std::string error;
+  REQUIRE_MESSAGE(dc::train::train_world_model(demos, "synthetic", c, "test_wm_frozen.dcm", &rep, &error, &net), error);
+  REQUIRE(net.jepa);
+
+  // The loss falls (CSV rows every 10 steps: the first and last 5 rows) and the dreams beat
+  // "no motion".
+  {
+    std::ifstream f(c.csv);
+    std::string line;
+    std::getline(f, line);
+    std::vector<double> loss, val;
+    while (std::getline(f, line)) {
+      std::vector<double> row;
+      std::size_t p = 0;
+      while (p <= line.size()) {
+        const std::size_t q = std::min(line.find(',', p), line.size());
+        row.push_back(std::stod(line.substr(p, q - p)));
+        p = q + 1;
+      }
+      loss.push_back(row[1]);
+      val.push_back(row[1 + rep.terms.size() / 2]);
+    }
+    REQUIRE(loss.size() == 30);
+    double head = 0, tail = 0;
+    for (int i = 0; i < 5; ++i) head += loss[static_cast<std::size_t>(i)] / 5;
+    for (int i = 25; i < 30; ++i) tail += loss[static_cast<std::size_t>(i)] / 5;
+    MESSAGE("frozen: mean train loss, first 50 steps " << head << ", last 50 steps " << tail << "; val "
+                                                       << val.front() << " -> " << val.back());
+    CHECK(tail < 0.5 * head);
+    CHECK(val.back() < val.front());
+    // Plain MSE, no regulariser: the latent must not collapse (LayerNorm-ed, norm ~4 at
+    // latent 16; random pairs measured 2.7) and the one-step dream is nearer than "no
+    // motion" averaged over the 10 steps (0.53 vs 1.32 measured). Not asserted, as the
+    // ablation is weak on this plant (a 40-step policy's features): the 10-step dream does
+    // not beat no motion (1.42 vs 1.32) and the pick rate is 0.03 (chance 0.125).
+    MESSAGE("frozen: dream " << rep.dream_dist << ", step 1 " << rep.dream1_dist << ", no motion "
+                             << rep.static_dist << ", random pairs " << rep.random_dist << ", pick rate "
+                             << rep.pick_rate);
+    CHECK(rep.random_dist > 1.0);
+    CHECK(rep.dream1_dist < rep.static_dist);
+    std::remove(c.csv.c_str());
+  }
+
+  // After training, the encoder is still exactly the policy file's first layer.
+  dc::train::LoadedModel pf;
+  REQUIRE_MESSAGE(dc::train::load_model_file(pol, &pf, &error), error);
+  const dc::ModelView& v = pf.view;
+  const int hid = static_cast<int>(v.dims[dc::kDimHidden]), ch = static_cast<int>(v.dims[dc::kDimChunk]);
+  const int tf = static_cast<int>(v.dims[dc::kDimTimeFeatures]);
+  const int in = kObs + ch * kAct + tf;
+  const float* w0 = v.tensor(dc::TensorId::kPolW0);
+  const float* b0 = v.tensor(dc::TensorId::kPolB0);
+  const float* n0 = v.tensor(dc::TensorId::kPolNorm0);
+  const float* om = v.tensor(dc::TensorId::kPolObsMean);
+  const float* os = v.tensor(dc::TensorId::kPolObsStd);
+  const dc::train::Params& p = net.jepa->params;
+  const std::vector<float> ew0 = to_vec(p[dc::TensorId::kEncW0]), eb0 = to_vec(p[dc::TensorId::kEncB0]),
+                           en0 = to_vec(p[dc::TensorId::kEncNorm0]), ew1 = to_vec(p[dc::TensorId::kEncW1]),
+                           eb1 = to_vec(p[dc::TensorId::kEncB1]);
+  REQUIRE(static_cast<int>(ew0.size()) == hid * kObs);
+  REQUIRE(static_cast<int>(ew1.size()) == hid * hid);
+  std::vector<float> phi(static_cast<std::size_t>(tf));
+  dc::policy::FlowPolicy::time_features(0.0f, tf, phi.data());
+  int w_diff = 0, n_diff = 0, id_diff = 0;
+  double b_err = 0;
+  for (int r = 0; r < hid; ++r) {
+    for (int i = 0; i < kObs; ++i) w_diff += ew0[static_cast<std::size_t>(r * kObs + i)] != w0[r * in + i];
+    double b = b0[r];
+    for (int j = 0; j < tf; ++j) b += static_cast<double>(w0[r * in + kObs + ch * kAct + j]) * phi[static_cast<std::size_t>(j)];
+    b_err = std::max(b_err, std::fabs(b - eb0[static_cast<std::size_t>(r)]));
+    n_diff += en0[static_cast<std::size_t>(r)] != n0[r];
+    for (int j = 0; j < hid; ++j) id_diff += ew1[static_cast<std::size_t>(r * hid + j)] != (r == j ? 1.0f : 0.0f);
+    id_diff += eb1[static_cast<std::size_t>(r)] != 0.0f;
+  }
+  CHECK(w_diff == 0);
+  CHECK(n_diff == 0);
+  CHECK(id_diff == 0);
+  CHECK(b_err < 1e-6);
+  for (dc::TensorId id : {dc::TensorId::kEncW0, dc::TensorId::kEncB0, dc::TensorId::kEncNorm0, dc::TensorId::kEncW1,
+                          dc::TensorId::kEncB1})
+    CHECK(!p[id].requires_grad());
+  CHECK(p[dc::TensorId::kProjW0].requires_grad());
+
+  // The features are the policy's first hidden activation at tau = 0 with the noisy chunk
+  // at 0, computed here from the policy file alone (float, as FlowPolicy): normalise,
+  // first Linear over [o_n; 0; phi(0)], RMSNorm, SiLU.
+  std::vector<int> at = {3, 100, 517};
+  const torch::Tensor o = rows(demos.observations, kObs, at);
+  std::vector<float> feat;
+  {
+    torch::NoGradGuard ng;
+    feat = to_vec(net.jepa->features(net.obs.apply(o)));
+  }
+  double f_err = 0;
+  for (std::size_t k = 0; k < at.size(); ++k) {
+    std::vector<float> x(static_cast<std::size_t>(in), 0.0f), h(static_cast<std::size_t>(hid));
+    for (int i = 0; i < kObs; ++i)
+      x[static_cast<std::size_t>(i)] = (demos.observations[static_cast<std::size_t>(at[k] * kObs + i)] - om[i]) / os[i];
+    for (int j = 0; j < tf; ++j) x[static_cast<std::size_t>(kObs + ch * kAct + j)] = phi[static_cast<std::size_t>(j)];
+    double ss = 0;
+    for (int r = 0; r < hid; ++r) {
+      double a = b0[r];
+      for (int i = 0; i < in; ++i) a += static_cast<double>(w0[r * in + i]) * x[static_cast<std::size_t>(i)];
+      h[static_cast<std::size_t>(r)] = static_cast<float>(a);
+      ss += a * a;
+    }
+    const double inv = 1.0 / std::sqrt(ss / hid + v.rms_eps);
+    for (int r = 0; r < hid; ++r) {
+      const double y = h[static_cast<std::size_t>(r)] * inv * n0[r];
+      const double expect = y / (1.0 + std::exp(-y));
+      f_err = std::max(f_err, std::fabs(expect - feat[k * static_cast<std::size_t>(hid) + static_cast<std::size_t>(r)]));
+    }
+  }
+  MESSAGE("frozen: features vs the policy's first layer, max abs difference " << f_err);
+  CHECK(f_err < 1e-5);
+
+  // The config is in the file.
+  dc::train::LoadedModel m;
+  REQUIRE(dc::train::load_model_file("test_wm_frozen.dcm", &m, &error));
+  CHECK(m.view.kind == dc::ModelKind::kJepa);
+  const std::string meta(m.view.metadata, m.view.metadata_size);
+  CHECK(meta.find("\"kind\":\"frozen\"") != std::string::npos);
+  CHECK(meta.find("\"policy_file\":\"test_wm_frozen_policy_b.dcm\"") != std::string::npos);
+  std::remove("test_wm_frozen.dcm");
+  std::remove(pol.c_str());
+}
+
+TEST_CASE("wm: frozen kind refuses a missing or mismatched policy") {
+  const dc::sim::DemoSet demos = synthetic_demos(4, 40, 5);
+  WmReport rep;
+  std::string error;
+  CHECK(!dc::train::train_world_model(demos, "synthetic", frozen_config("", 5), "", &rep, &error));
+  CHECK(error.find("--policy") != std::string::npos);
+  // A world-model file is not a policy.
+  REQUIRE(dc::train::train_world_model(demos, "synthetic", small_config("lewm", 5), "test_wm_not_policy.dcm", &rep, &error));
+  CHECK(!dc::train::train_world_model(demos, "synthetic", frozen_config("test_wm_not_policy.dcm", 5), "", &rep, &error));
+  CHECK(error.find("flow-policy") != std::string::npos);
+  std::remove("test_wm_not_policy.dcm");
 }
