@@ -157,8 +157,12 @@ int expected_tensors(ModelKind kind, const ModelDims& d, TensorSpec* out, Error*
     return s.n;
   }
   if (kind == ModelKind::kFlowPolicy) {
+    // kDimRelative is optional (0: absolute actions), the others required.
     static const int kUsed[] = {kDimObs, kDimAction, kDimHidden, kDimChunk, kDimTimeFeatures};
-    if (!only_slots_used(d, kUsed, 5) || d[kDimTimeFeatures] % 2 != 0) {
+    ModelDims required = d;
+    required[kDimRelative] = 0;
+    if (!only_slots_used(required, kUsed, 5) || d[kDimTimeFeatures] % 2 != 0 || d[kDimRelative] > d[kDimAction] ||
+        d[kDimRelative] > d[kDimObs]) {
       *err = Error::kBadDimensions;
       return -1;
     }

@@ -253,7 +253,10 @@ int main(int argc, char** argv) {
     if (!parse_eval_method(ev_method, &ec.method)) throw CLI::ValidationError("--method", "naive | dreamchunk | random-switch");
     if (ev_wm != "rssm" && ev_wm != "lewm" && ev_wm != "ebjepa") throw CLI::ValidationError("--wm", "rssm | lewm | ebjepa");
     if (ec.policy_file.empty()) ec.policy_file = ev_models + "/" + ev_task + "/policy.dcm";
+    // The JSON names the world model by the file it ran when --wm-file was given.
+    const bool wm_named = ec.wm_file.empty();
     if (ec.wm_file.empty()) ec.wm_file = ev_models + "/" + ev_task + "/" + ev_wm + ".dcm";
+    const std::string wm_label = wm_named ? ev_wm : ec.wm_file;
     EvalResult r;
     std::string error;
     if (!run_eval(ev_task, ec, &r, &error)) {
@@ -272,7 +275,8 @@ int main(int argc, char** argv) {
     out["sigma"] = ec.stochasticity.sigma;
     out["backlash_deg"] = ec.stochasticity.backlash_deg;
     out["perturbation"] = ec.stochasticity.perturbation;
-    out["wm"] = ev_wm;
+    out["wm"] = wm_label;
+    out["policy_file"] = ec.policy_file;
     out["episodes"] = r.episodes;
     out["seed"] = ec.seed;
     out["successes"] = r.successes;
@@ -291,7 +295,7 @@ int main(int argc, char** argv) {
       std::cout << out.dump() << std::endl;
     } else {
       std::printf("%s, %s N=%d s=%d d=%d (%s): success %d/%d = %.3f (95%% CI %.3f-%.3f), nearest dream %.3f, switch rate %.3f\n",
-                  ev_task.c_str(), ev_method.c_str(), r.candidates, r.horizon, ec.delay, ev_wm.c_str(), r.successes,
+                  ev_task.c_str(), ev_method.c_str(), r.candidates, r.horizon, ec.delay, wm_label.c_str(), r.successes,
                   r.episodes, static_cast<double>(r.successes) / r.episodes, r.ci.low, r.ci.high,
                   r.nearest_dream_distance, r.switch_rate);
       for (const auto& f : r.failures) std::printf("  failed: %s x %d\n", f.first.c_str(), f.second);

@@ -26,6 +26,7 @@ Error FlowPolicy::bind(const ModelView& v) {
   act_ = static_cast<int>(v.dims[kDimAction]);
   chunk_ = static_cast<int>(v.dims[kDimChunk]);
   tf_ = static_cast<int>(v.dims[kDimTimeFeatures]);
+  relative_ = static_cast<int>(v.dims[kDimRelative]);
   hidden_ = static_cast<int>(v.dims[kDimHidden]);
   rms_eps_ = v.rms_eps;
   obs_mean_ = v.tensor(TensorId::kPolObsMean);
@@ -81,7 +82,7 @@ void FlowPolicy::sample(const float* obs, int n, Pcg32& rng, float* out) {
     for (int k = 0; k < chunk_; ++k)
       for (int a = 0; a < act_; ++a) {
         const int i = (r * chunk_ + k) * act_ + a;
-        out[i] = x_[static_cast<std::size_t>(i)] * act_std_[a] + act_mean_[a];
+        out[i] = x_[static_cast<std::size_t>(i)] * act_std_[a] + act_mean_[a] + (a < relative_ ? obs[a] : 0.0f);
       }
 }
 

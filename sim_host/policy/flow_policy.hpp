@@ -1,7 +1,8 @@
 // The simulated "VLA": a flow-matching chunk policy (SPEC section 4) run through the
 // project's own float kernels from a model file of kind 3 (docs/model-format.md).
 // Sampling: x ~ N(0, I) in normalised action units, 5 Euler steps of the learned
-// velocity from tau = 0 to 1, then de-normalised. Batched over the N candidates.
+// velocity from tau = 0 to 1, then de-normalised (plus the measured joints for the
+// relative dimensions, kDimRelative). Batched over the N candidates.
 #pragma once
 
 #include <cstdint>
@@ -25,6 +26,9 @@ class FlowPolicy {
   int action_dim() const { return act_; }
   int chunk_length() const { return chunk_; }
   int time_features() const { return tf_; }
+  // The first R actions of a chunk are offsets from the observation's first R entries
+  // (joint targets relative to the measured joints); 0: absolute.
+  int relative_dims() const { return relative_; }
 
   // n chunks for one observation: out is n x chunk x action, candidate-major. The noise
   // comes from rng (same generator state, same chunks).
@@ -44,7 +48,7 @@ class FlowPolicy {
   const float* act_std_ = nullptr;
   DenseLayer l0_, l1_, l2_, out_;
   float rms_eps_ = 1e-6f;
-  int obs_ = 0, act_ = 0, chunk_ = 0, tf_ = 0, hidden_ = 0;
+  int obs_ = 0, act_ = 0, chunk_ = 0, tf_ = 0, hidden_ = 0, relative_ = 0;
   std::vector<float> in_, h0_, h1_, v_, x_, obs_norm_;
 };
 

@@ -98,7 +98,30 @@ void stats(const std::vector<float>& data, int dim, std::vector<float>* mean, st
   }
 }
 
-Dataset build(const sim::DemoSet& d, const std::vector<int>& episodes, int chunk, const std::vector<float>& om,
+// The chunk target of action i at step t + k: the recorded action, minus the observation's
+// entry i at t for the first `relative` actions (joint targets relative to the joints
+// measured when the chunk is sampled). Past an episode's end the last action repeats.
+float target(const sim::DemoSet& d, const sim::DemoEpisode& ep, int t, int k, int i, int relative) {
+  const auto len = static_cast<int>(ep.length);
+  const std::size_t r = ep.start + static_cast<std::size_t>(std::min(t + k, len - 1));
+  const std::size_t row = ep.start + static_cast<std::size_t>(t);
+  const float a = d.actions[r * static_cast<std::size_t>(d.action_dim) + static_cast<std::size_t>(i)];
+  return i < relative ? a - d.observations[row * static_cast<std::size_t>(d.obs_dim) + static_cast<std::size_t>(i)] : a;
+}
+
+// Every chunk target of the episodes, rows of action_dim (for the normalisation).
+std::vector<float> all_targets(const sim::DemoSet& d, const std::vector<int>& episodes, int chunk, int relative) {
+  std::vector<float> out;
+  for (int e : episodes) {
+    const sim::DemoEpisode& ep = d.episodes[static_cast<std::size_t>(e)];
+    for (int t = 0; t < static_cast<int>(ep.length); ++t)
+      for (int k = 0; k < chunk; ++k)
+        for (int i = 0; i < d.action_dim; ++i) out.push_back(target(d, ep, t, k, i, relative));
+  }
+  return out;
+}
+
+Dataset build(const sim::DemoSet& d, const std::vector<int>& episodes, int chunk, int relative, const std::vector<float>& om,
               const std::vector<float>& os, const std::vector<float>& am, const std::vector<float>& as) {
   const int O = d.obs_dim, A = d.action_dim;
   std::vector<float> obs, ch;
@@ -109,11 +132,9 @@ Dataset build(const sim::DemoSet& d, const std::vector<int>& episodes, int chunk
       const std::size_t row = ep.start + static_cast<std::size_t>(t);
       for (int i = 0; i < O; ++i)
         obs.push_back((d.observations[row * static_cast<std::size_t>(O) + static_cast<std::size_t>(i)] - om[static_cast<std::size_t>(i)]) / os[static_cast<std::size_t>(i)]);
-      for (int k = 0; k < chunk; ++k) {
-        const std::size_t r = ep.start + static_cast<std::size_t>(std::min(t + k, len - 1));
+      for (int k = 0; k < chunk; ++k)
         for (int i = 0; i < A; ++i)
-          ch.push_back((d.actions[r * static_cast<std::size_t>(A) + static_cast<std::size_t>(i)] - am[static_cast<std::size_t>(i)]) / as[static_cast<std::size_t>(i)]);
-      }
+          ch.push_back((target(d, ep, t, k, i, relative) - am[static_cast<std::size_t>(i)]) / as[static_cast<std::size_t>(i)]);
     }
   }
   Dataset out;
@@ -165,12 +186,19 @@ bool train_policy(const sim::DemoSet& demos, const PolicyTrainConfig& cfg, const
 
   std::vector<float> om, os, am, as;
   stats(demos.observations, demos.obs_dim, &om, &os);
-  stats(demos.actions, demos.action_dim, &am, &as);
+  const int relative = cfg.relative_dims < 0 ? demos.action_dim - 1 : cfg.relative_dims;
+  if (relative > demos.action_dim || relative > demos.obs_dim) {
+    *error = "--relative-dims larger than the action or observation size";
+    return false;
+  }
+  // Absolute actions: the statistics of the recorded actions; relative: of the targets.
+  if (relative == 0) stats(demos.actions, demos.action_dim, &am, &as);
+  else stats(all_targets(demos, episodes, chunk, relative), demos.action_dim, &am, &as);
 
   torch::manual_seed(cfg.seed);
   torch::set_num_threads(std::max(1, cfg.threads));
-  const Dataset train = build(demos, train_eps, chunk, om, os, am, as);
-  const Dataset val = build(demos, val_eps, chunk, om, os, am, as);
+  const Dataset train = build(demos, train_eps, chunk, relative, om, os, am, as);
+  const Dataset val = build(demos, val_eps, chunk, relative, om, os, am, as);
   const int O = demos.obs_dim, A = demos.action_dim, tf = cfg.time_features;
   VelocityNet net(O + chunk * A + tf, cfg.hidden, chunk * A);
   torch::optim::AdamW opt(net->parameters(), torch::optim::AdamWOptions(cfg.lr).weight_decay(cfg.weight_decay));
@@ -256,6 +284,7 @@ bool train_policy(const sim::DemoSet& demos, const PolicyTrainConfig& cfg, const
   dims[kDimHidden] = static_cast<std::uint32_t>(cfg.hidden);
   dims[kDimChunk] = static_cast<std::uint32_t>(chunk);
   dims[kDimTimeFeatures] = static_cast<std::uint32_t>(tf);
+  dims[kDimRelative] = static_cast<std::uint32_t>(relative);
   std::map<TensorId, torch::Tensor> t = {
       {TensorId::kPolW0, net->l0->weight}, {TensorId::kPolB0, net->l0->bias}, {TensorId::kPolNorm0, net->n0->scale},
       {TensorId::kPolW1, net->l1->weight}, {TensorId::kPolB1, net->l1->bias}, {TensorId::kPolNorm1, net->n1->scale},
@@ -279,7 +308,7 @@ bool train_policy(const sim::DemoSet& demos, const PolicyTrainConfig& cfg, const
   meta["demos"] = {{"episodes", demos.episodes.size()}, {"used", episodes.size()}, {"sigma_exposure", demos.sigma_exposure},
                    {"backlash_deg", demos.backlash_deg}, {"seed", demos.seed}};
   meta["config"] = {{"chunk", chunk}, {"hidden", cfg.hidden}, {"time_features", tf}, {"steps", cfg.steps},
-                    {"batch", cfg.batch}, {"lr", cfg.lr}, {"lr_schedule", cfg.cosine ? "warmup+cosine" : "constant"}, {"ema", cfg.ema}, {"weight_decay", cfg.weight_decay}, {"seed", cfg.seed},
+                    {"batch", cfg.batch}, {"lr", cfg.lr}, {"lr_schedule", cfg.cosine ? "warmup+cosine" : "constant"}, {"relative_dims", relative}, {"ema", cfg.ema}, {"weight_decay", cfg.weight_decay}, {"seed", cfg.seed},
                     {"euler_steps", 5}, {"successful_only", cfg.successful_only}, {"val_fraction", cfg.val_fraction}};
   meta["result"] = {{"train_loss", report->last_loss}, {"val_loss", report->val_loss}, {"train_samples", n_train},
                     {"val_samples", n_val_rows}};
@@ -334,6 +363,9 @@ void add_train_policy_command(CLI::App* train) {
   c->add_option("--batch", cfg->batch, "Batch size")->capture_default_str()->check(CLI::PositiveNumber);
   c->add_option("--lr", cfg->lr, "AdamW learning rate (peak, with the cosine schedule)")->capture_default_str();
   c->add_option("--ema", cfg->ema, "Decay of the exported weights' moving average (0: the last weights)")->capture_default_str()->check(CLI::Range(0.0, 0.99999));
+  c->add_option("--relative-dims", cfg->relative_dims,
+                 "Actions that are offsets from the measured joints (0: absolute; -1: all but the last, the gripper)")
+      ->capture_default_str();
   c->add_flag("!--constant-lr", cfg->cosine, "Constant learning rate instead of warm-up + cosine decay");
   c->add_option("--hidden", cfg->hidden, "MLP width")->capture_default_str()->check(CLI::PositiveNumber);
   c->add_option("--chunk", cfg->chunk, "Chunk length H (0: the task's)")->capture_default_str();

@@ -21,6 +21,7 @@ struct PolicyTrainConfig {
   int steps = 4000;
   int batch = 256;
   double lr = 3e-4;
+  int relative_dims = 0;      // first R actions relative to the first R observations (-1: all but the last, the gripper)
   bool cosine = true;         // linear warm-up (min(500, steps/10)) then cosine decay to 0
   double ema = 0.999;         // weight moving average exported (0: the last weights)
   double weight_decay = 1e-2;

@@ -290,6 +290,13 @@ TEST_CASE("a flow policy file parses with its layer table; the world models refu
   d[kDimTimeFeatures] = 5;
   CHECK(model_file_size(ModelKind::kFlowPolicy, d) == 0);
   d[kDimTimeFeatures] = 6;
+  // The optional relative slot: up to min(obs, action) actions, the same tensors.
+  const std::size_t absolute_size = model_file_size(ModelKind::kFlowPolicy, d);
+  d[kDimRelative] = d[kDimAction];
+  CHECK(model_file_size(ModelKind::kFlowPolicy, d) == absolute_size);
+  d[kDimRelative] = d[kDimAction] + 1;
+  CHECK(model_file_size(ModelKind::kFlowPolicy, d) == 0);
+  d[kDimRelative] = 0;
   d[kDimLatent] = 8;
   CHECK(model_file_size(ModelKind::kFlowPolicy, d) == 0);
 }

@@ -50,6 +50,7 @@ enum Dim : int {
   kDimBlocks,        // RSSM GRU blocks: 8
   kDimChunk,         // flow policy: chunk length H
   kDimTimeFeatures,  // flow policy: sin/cos features of the flow time tau (even)
+  kDimRelative,      // flow policy: the first R actions are offsets from the first R observations (0: absolute)
   kDimCount = 16,
 };
 

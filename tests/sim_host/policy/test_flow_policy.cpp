@@ -14,8 +14,9 @@ namespace {
 
 alignas(16) std::uint8_t g_file[64 * 1024];
 
-ModelDims small_dims() {
+ModelDims small_dims(std::uint32_t relative = 0) {
   ModelDims d;
+  d[kDimRelative] = relative;
   d[kDimObs] = 5;
   d[kDimAction] = 2;
   d[kDimHidden] = 16;
@@ -25,7 +26,7 @@ ModelDims small_dims() {
 }
 
 // Seeded weights (test_models.hpp) with positive normalisation scales, as a trainer writes.
-std::size_t make_policy(std::uint64_t seed) {
+std::size_t make_policy(std::uint64_t seed, std::uint32_t relative = 0) {
   Pcg32 rng(seed);
   struct Ctx {
     Pcg32* rng;
@@ -36,7 +37,7 @@ std::size_t make_policy(std::uint64_t seed) {
       for (std::uint32_t i = 0; i < spec.rows; ++i) dst[i] = 0.5f + std::fabs(dst[i]);
   };
   std::size_t written = 0;
-  const Error e = write_model(ModelKind::kFlowPolicy, small_dims(), 1e-6f, 1e-5f, fill, &ctx, g_file, sizeof g_file, &written);
+  const Error e = write_model(ModelKind::kFlowPolicy, small_dims(relative), 1e-6f, 1e-5f, fill, &ctx, g_file, sizeof g_file, &written);
   return e == Error::kOk ? written : 0;
 }
 
@@ -115,4 +116,28 @@ TEST_CASE("flow policy: the sample is x0 + 5 Euler steps of the velocity, de-nor
     CHECK(phi[2 * j] == doctest::Approx(0.0f));
     CHECK(phi[2 * j + 1] == doctest::Approx(1.0f));
   }
+}
+
+TEST_CASE("flow policy: relative actions are offsets from the measured joints") {
+  // The same weights, read once as absolute and once with the first action relative.
+  std::vector<float> abs_out(8), rel_out(8);
+  const float obs[5] = {0.7f, -0.4f, 0.2f, 0.1f, 0.0f};
+  for (std::uint32_t relative : {0u, 1u}) {
+    const std::size_t n = make_policy(8, relative);
+    REQUIRE(n > 0);
+    ModelView v;
+    REQUIRE(parse_model(ByteSpan{g_file, n}, &v) == Error::kOk);
+    policy::FlowPolicy p;
+    REQUIRE(p.bind(v) == Error::kOk);
+    CHECK(p.relative_dims() == static_cast<int>(relative));
+    Pcg32 rng(5);
+    p.sample(obs, 1, rng, relative ? rel_out.data() : abs_out.data());
+  }
+  for (int k = 0; k < 4; ++k) {
+    // Action 0 moves with the measured joint 0; action 1 (the gripper) stays absolute.
+    CHECK(rel_out[static_cast<std::size_t>(2 * k)] == doctest::Approx(abs_out[static_cast<std::size_t>(2 * k)] + obs[0]).epsilon(1e-6));
+    CHECK(rel_out[static_cast<std::size_t>(2 * k + 1)] == abs_out[static_cast<std::size_t>(2 * k + 1)]);
+  }
+  // More relative actions than actions is refused by the loader.
+  CHECK(make_policy(8, 3) == 0);
 }
