@@ -5,6 +5,8 @@ add_library(dc_core STATIC
   src/kernels.cpp
   src/latent_matcher.cpp
   src/model_format.cpp
+  src/quant_kernels.cpp
+  src/quant_linear.cpp
 )
 add_library(dreamchunk::core ALIAS dc_core)
 target_include_directories(dc_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)

@@ -23,6 +23,10 @@ const char* error_name(Error e) {
     case Error::kStaleBatch: return "stale_batch";
     case Error::kBadBatchShape: return "bad_batch_shape";
     case Error::kBufferTooSmall: return "buffer_too_small";
+    case Error::kBadRequantMultiplier: return "bad_requant_multiplier";
+    case Error::kBadRequantShift: return "bad_requant_shift";
+    case Error::kBadQuantParams: return "bad_quant_params";
+    case Error::kBadLut: return "bad_lut";
   }
   return "unknown_error";
 }

@@ -3,6 +3,7 @@
 #include <cmath>
 
 #include "dreamchunk/kernels.hpp"
+#include "dreamchunk/quant/int8_kernels.hpp"
 
 namespace dc {
 
@@ -59,6 +60,52 @@ MatchResult match_latent(const float* z, const float* column, int ld, int n, int
   }
   m.nearest_distance = std::sqrt(best_sq);
   m.chosen_distance = std::sqrt(chosen_sq);
+  return m;
+}
+
+MatchResult match_latent(const std::int8_t* z, const std::int8_t* column, int ld, int n, int dim,
+                         Selection selection, Pcg32& rng) {
+  MatchResult m;
+  std::int32_t best_sq = 0;
+  std::int32_t chosen_sq = 0;
+  float best_cos = -2.0f;
+  int best_cos_index = 0;
+  const std::int32_t z_sq = q::dot(z, z, dim);
+  const int random_pick = selection == Selection::kRandomSwitch
+                              ? static_cast<int>(rng.bounded(static_cast<std::uint32_t>(n)))
+                              : -1;
+  for (int i = 0; i < n; ++i) {
+    const std::int8_t* p = column + static_cast<long>(i) * ld;
+    const std::int32_t sq = q::squared_distance(z, p, dim);
+    if (i == 0 || sq < best_sq) {
+      best_sq = sq;
+      m.nearest = i;
+    }
+    if (selection == Selection::kNearestCos) {
+      const float denom = std::sqrt(static_cast<float>(z_sq) * static_cast<float>(q::dot(p, p, dim)));
+      const float c = denom > 0.0f ? static_cast<float>(q::dot(z, p, dim)) / denom : 0.0f;
+      if (c > best_cos) {
+        best_cos = c;
+        best_cos_index = i;
+      }
+    }
+    if (i == random_pick) chosen_sq = sq;
+  }
+  switch (selection) {
+    case Selection::kNearestL2:
+      m.chosen = m.nearest;
+      chosen_sq = best_sq;
+      break;
+    case Selection::kNearestCos:
+      m.chosen = best_cos_index;
+      chosen_sq = q::squared_distance(z, column + static_cast<long>(m.chosen) * ld, dim);
+      break;
+    case Selection::kRandomSwitch:
+      m.chosen = random_pick;
+      break;
+  }
+  m.nearest_distance = std::sqrt(static_cast<float>(best_sq));
+  m.chosen_distance = std::sqrt(static_cast<float>(chosen_sq));
   return m;
 }
 

@@ -3,6 +3,8 @@
 #include <cstring>
 
 #include "dreamchunk/crc32.hpp"
+#include "dreamchunk/quant/fixed_point.hpp"
+#include "dreamchunk/quant/int8_kernels.hpp"
 
 // Tensors are read in place as float, so the target must store floats little-endian.
 static_assert(__BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__, "model files are little-endian");
@@ -47,9 +49,22 @@ std::size_t align_up(std::size_t n) { return (n + kTensorAlign - 1) & ~(kTensorA
 struct Specs {
   TensorSpec* out;
   int n = 0;
-  void add(TensorId id, std::uint32_t rows, std::uint32_t cols = 1) {
-    if (n < kMaxTensors) out[n] = TensorSpec{id, rows, cols};
+  void add(TensorId id, std::uint32_t rows, std::uint32_t cols = 1, DType dtype = DType::kF32) {
+    if (n < kMaxTensors) out[n] = TensorSpec{id, rows, cols, dtype};
     ++n;
+  }
+  // int8 Linear: int8 weight, int32 bias, [RMSNorm gamma int16], requantization, [SiLU table].
+  void q_dense(TensorId w, TensorId rq, std::uint32_t out_dim, std::uint32_t in_dim) {
+    add(w, out_dim, in_dim, DType::kI8);
+    add(static_cast<TensorId>(static_cast<int>(w) + 1), out_dim, 1, DType::kI32);
+    add(rq, out_dim, 2, DType::kI32);
+  }
+  void q_dense_norm(TensorId w, TensorId rq, TensorId lut, std::uint32_t out_dim, std::uint32_t in_dim) {
+    add(w, out_dim, in_dim, DType::kI8);
+    add(static_cast<TensorId>(static_cast<int>(w) + 1), out_dim, 1, DType::kI32);
+    add(static_cast<TensorId>(static_cast<int>(w) + 2), out_dim, 1, DType::kI16);
+    add(rq, out_dim, 2, DType::kI32);
+    add(lut, static_cast<std::uint32_t>(q::kSiluLutSize), 1, DType::kI16);
   }
   // Linear(in -> out) followed by RMSNorm(out): weight, bias, norm scale.
   void dense_norm(TensorId w, std::uint32_t out_dim, std::uint32_t in_dim) {
@@ -91,6 +106,8 @@ const char* tensor_name(TensorId id) {
       "pol.obs_mean", "pol.obs_std", "pol.act_mean", "pol.act_std",
       "pol.w0", "pol.b0", "pol.norm0", "pol.w1", "pol.b1", "pol.norm1", "pol.w2", "pol.b2", "pol.norm2",
       "pol.w3", "pol.b3",
+      "q.params", "enc.rq0", "enc.lut0", "enc.rq1", "proj.rq0", "proj.lut0", "proj.rq1",
+      "act.rq0", "act.lut0", "act.rq1", "pred.rq0", "pred.lut0", "pred.rq1", "pred.lut1", "pred.rq2",
   };
   static_assert(sizeof kNames / sizeof kNames[0] == static_cast<int>(TensorId::kTensorIdEnd),
                 "one name per tensor id");
@@ -98,9 +115,49 @@ const char* tensor_name(TensorId id) {
   return i < sizeof kNames / sizeof kNames[0] ? kNames[i] : "?";
 }
 
+std::size_t dtype_size(DType t) {
+  switch (t) {
+    case DType::kF32: return 4;
+    case DType::kI8: return 1;
+    case DType::kI16: return 2;
+    case DType::kI32: return 4;
+  }
+  return 0;
+}
+
 int expected_tensors(ModelKind kind, const ModelDims& d, TensorSpec* out, Error* err) {
   Specs s{out};
   *err = Error::kOk;
+  if (kind == ModelKind::kJepaInt8) {
+    static const int kUsed[] = {kDimObs, kDimAction, kDimHidden, kDimEmbed, kDimLatent,
+                                kDimActionHidden, kDimActionEmbed, kDimPredHidden};
+    // int16 inputs (observation, action) times int8 weights must fit the int32
+    // accumulator: in <= 512; norm widths <= 1024 keep Q11 x gamma in int32.
+    bool ok = only_slots_used(d, kUsed, 8) && d[kDimObs] <= 512 && d[kDimAction] <= 512;
+    for (int i = kDimHidden; i <= kDimPredHidden; ++i) ok = ok && d[i] <= 1024;
+    if (!ok) {
+      *err = Error::kBadDimensions;
+      return -1;
+    }
+    const std::uint32_t O = d[kDimObs], A = d[kDimAction], H = d[kDimHidden], E = d[kDimEmbed],
+                        Z = d[kDimLatent], AH = d[kDimActionHidden], AE = d[kDimActionEmbed],
+                        PH = d[kDimPredHidden];
+    s.add(TensorId::kQParams, kQParamCount, 1, DType::kI32);
+    s.q_dense_norm(TensorId::kEncW0, TensorId::kQEncRq0, TensorId::kQEncLut0, H, O);
+    s.q_dense(TensorId::kEncW1, TensorId::kQEncRq1, E, H);
+    s.q_dense_norm(TensorId::kProjW0, TensorId::kQProjRq0, TensorId::kQProjLut0, H, E);
+    s.q_dense(TensorId::kProjW1, TensorId::kQProjRq1, Z, H);
+    s.add(TensorId::kLatentLnScale, Z, 1, DType::kI16);
+    s.add(TensorId::kLatentLnBias, Z, 1, DType::kI32);
+    s.q_dense_norm(TensorId::kActW0, TensorId::kQActRq0, TensorId::kQActLut0, AH, A);
+    s.q_dense(TensorId::kActW1, TensorId::kQActRq1, AE, AH);
+    s.q_dense_norm(TensorId::kPredW0, TensorId::kQPredRq0, TensorId::kQPredLut0, PH, Z + AE);
+    s.q_dense_norm(TensorId::kPredW1, TensorId::kQPredRq1, TensorId::kQPredLut1, PH, PH);
+    s.q_dense(TensorId::kPredW2, TensorId::kQPredRq2, Z, PH);
+    s.add(TensorId::kPredLnScale, Z, 1, DType::kI16);
+    s.add(TensorId::kPredLnBias, Z, 1, DType::kI32);
+    return s.n;
+  }
   if (kind == ModelKind::kJepa) {
     static const int kUsed[] = {kDimObs, kDimAction, kDimHidden, kDimEmbed, kDimLatent,
                                 kDimActionHidden, kDimActionEmbed, kDimPredHidden};
@@ -184,6 +241,74 @@ const float* ModelView::tensor(TensorId id) const {
   return nullptr;
 }
 
+const TensorSpec* ModelView::spec(TensorId id) const {
+  for (int i = 0; i < tensor_count; ++i)
+    if (specs[i].id == id) return &specs[i];
+  return nullptr;
+}
+
+namespace {
+const std::uint8_t* typed_tensor(const ModelView& v, TensorId id, DType t) {
+  for (int i = 0; i < v.tensor_count; ++i)
+    if (v.specs[i].id == id) return v.specs[i].dtype == t ? v.bytes[i] : nullptr;
+  return nullptr;
+}
+
+// The values of an int8 JEPA's quantization tensors (the layout is checked already).
+Error validate_int8_jepa(const ModelView& v) {
+  const std::int32_t* qp = v.tensor_i32(TensorId::kQParams);
+  const int pairs[][2] = {{kQpObsMultiplier, kQpObsShift}, {kQpActMultiplier, kQpActShift},
+                          {kQpEnc0GammaM, kQpEnc0GammaShift}, {kQpProj0GammaM, kQpProj0GammaShift},
+                          {kQpAct0GammaM, kQpAct0GammaShift}, {kQpPred0GammaM, kQpPred0GammaShift},
+                          {kQpPred1GammaM, kQpPred1GammaShift}, {kQpLatentLnGammaM, kQpLatentLnGammaShift},
+                          {kQpPredLnGammaM, kQpPredLnGammaShift}, {kQpResidualMultiplier, kQpResidualShift}};
+  for (const auto& p : pairs) {
+    if (qp[p[0]] < q::kMinMultiplier) return Error::kBadRequantMultiplier;
+    if (qp[p[1]] < q::kMinShift || qp[p[1]] > q::kMaxShift) return Error::kBadRequantShift;
+  }
+  const int eps_slots[] = {kQpEnc0Eps, kQpProj0Eps, kQpAct0Eps, kQpPred0Eps, kQpPred1Eps,
+                           kQpLatentLnEps, kQpPredLnEps};
+  for (int s : eps_slots)
+    if (qp[s] < 0) return Error::kBadQuantParams;
+  const auto scale_bits = static_cast<std::uint32_t>(qp[kQpLatentScaleBits]);
+  const std::uint32_t exponent = (scale_bits >> 23) & 0xFFu;
+  if ((scale_bits >> 31) != 0 || exponent == 0 || exponent == 0xFF) return Error::kBadQuantParams;
+  for (int i = 0; i < v.tensor_count; ++i) {
+    const TensorSpec& s = v.specs[i];
+    const char* name = tensor_name(s.id);
+    const bool is_rq = std::strstr(name, ".rq") != nullptr, is_lut = std::strstr(name, ".lut") != nullptr;
+    if (is_rq) {
+      std::int32_t m, sh;
+      for (std::uint32_t o = 0; o < s.rows; ++o) {
+        std::memcpy(&m, v.bytes[i] + 8 * o, 4);
+        std::memcpy(&sh, v.bytes[i] + 8 * o + 4, 4);
+        if (m < q::kMinMultiplier) return Error::kBadRequantMultiplier;
+        if (sh < q::kMinShift || sh > q::kMaxShift) return Error::kBadRequantShift;
+      }
+    }
+    if (is_lut) {
+      // Entries are SiLU outputs in int8 steps x 128: |entry| <= 127 x 128.
+      std::int16_t e;
+      for (std::uint32_t j = 0; j < s.rows; ++j) {
+        std::memcpy(&e, v.bytes[i] + 2 * j, 2);
+        if (e > 127 * 128 || e < -127 * 128) return Error::kBadLut;
+      }
+    }
+  }
+  return Error::kOk;
+}
+}  // namespace
+
+const std::int8_t* ModelView::tensor_i8(TensorId id) const {
+  return reinterpret_cast<const std::int8_t*>(typed_tensor(*this, id, DType::kI8));
+}
+const std::int16_t* ModelView::tensor_i16(TensorId id) const {
+  return reinterpret_cast<const std::int16_t*>(typed_tensor(*this, id, DType::kI16));
+}
+const std::int32_t* ModelView::tensor_i32(TensorId id) const {
+  return reinterpret_cast<const std::int32_t*>(typed_tensor(*this, id, DType::kI32));
+}
+
 Error parse_model(ByteSpan file, ModelView* out) {
   const std::uint8_t* p = file.data;
   if (p == nullptr || file.size < 4) return Error::kTruncated;
@@ -191,7 +316,8 @@ Error parse_model(ByteSpan file, ModelView* out) {
   if (file.size < kModelHeaderSize) return Error::kTruncated;
   if (get_u16(p + kOffVersion) != kModelVersion) return Error::kUnsupportedVersion;
   const auto kind = static_cast<ModelKind>(get_u16(p + kOffKind));
-  if (kind != ModelKind::kJepa && kind != ModelKind::kRssm && kind != ModelKind::kFlowPolicy)
+  if (kind != ModelKind::kJepa && kind != ModelKind::kRssm && kind != ModelKind::kFlowPolicy &&
+      kind != ModelKind::kJepaInt8)
     return Error::kUnknownModelKind;
   const std::uint32_t file_size = get_u32(p + kOffFileSize);
   const std::uint32_t count = get_u32(p + kOffTensorCount);
@@ -232,13 +358,14 @@ Error parse_model(ByteSpan file, ModelView* out) {
     const auto id = static_cast<TensorId>(get_u16(e));
     const auto dtype = get_u16(e + 2);
     const std::uint32_t rows = get_u32(e + 4), cols = get_u32(e + 8), offset = get_u32(e + 12);
-    if (id != v.specs[i].id || dtype != static_cast<std::uint16_t>(DType::kF32)) return Error::kBadLayerTable;
+    if (id != v.specs[i].id || dtype != static_cast<std::uint16_t>(v.specs[i].dtype)) return Error::kBadLayerTable;
     if (rows != v.specs[i].rows || cols != v.specs[i].cols) return Error::kLayerShapeMismatch;
     // Tensors are packed in table order at aligned offsets: one layout, no overlaps.
     if (offset != expected_offset) return Error::kBadLayerTable;
-    const std::size_t bytes = static_cast<std::size_t>(rows) * cols * sizeof(float);
+    const std::size_t bytes = static_cast<std::size_t>(rows) * cols * dtype_size(v.specs[i].dtype);
     if (offset + bytes > tensors_end) return metadata_size > 0 ? Error::kBadLayerTable : Error::kTruncated;
-    v.data[i] = reinterpret_cast<const float*>(p + offset);
+    v.bytes[i] = p + offset;
+    if (v.specs[i].dtype == DType::kF32) v.data[i] = reinterpret_cast<const float*>(p + offset);
     expected_offset = align_up(offset + bytes);
   }
   // The metadata block, when present, starts right after the last tensor (aligned).
@@ -248,6 +375,10 @@ Error parse_model(ByteSpan file, ModelView* out) {
     v.metadata_size = metadata_size;
   }
   v.tensor_count = n;
+  if (kind == ModelKind::kJepaInt8) {
+    const Error q = validate_int8_jepa(v);
+    if (q != Error::kOk) return q;
+  }
   *out = v;
   return Error::kOk;
 }
@@ -258,13 +389,34 @@ std::size_t model_file_size(ModelKind kind, const ModelDims& dims, std::size_t m
   const int n = expected_tensors(kind, dims, specs, &err);
   if (n < 0 || n > kMaxTensors) return 0;
   std::size_t off = align_up(kModelHeaderSize + kTensorEntrySize * static_cast<std::size_t>(n));
-  for (int i = 0; i < n; ++i) off = align_up(off + static_cast<std::size_t>(specs[i].rows) * specs[i].cols * sizeof(float));
+  for (int i = 0; i < n; ++i)
+    off = align_up(off + static_cast<std::size_t>(specs[i].rows) * specs[i].cols * dtype_size(specs[i].dtype));
   return off + (metadata_size > 0 ? metadata_size + 4 : 0) + 4;
 }
+
+namespace {
+struct FloatFill {
+  TensorFill fill;
+  void* ctx;
+};
+void float_fill(void* ctx, const TensorSpec& spec, void* dst) {
+  auto* f = static_cast<FloatFill*>(ctx);
+  f->fill(f->ctx, spec, static_cast<float*>(dst));
+}
+}  // namespace
 
 Error write_model(ModelKind kind, const ModelDims& dims, float rms_eps, float ln_eps,
                   TensorFill fill, void* ctx, std::uint8_t* out, std::size_t capacity,
                   std::size_t* written, const char* metadata, std::size_t metadata_size) {
+  if (kind == ModelKind::kJepaInt8) return Error::kWrongModelKind;  // integer tensors: write_model_raw
+  FloatFill f{fill, ctx};
+  return write_model_raw(kind, dims, rms_eps, ln_eps, float_fill, &f, out, capacity, written, metadata,
+                         metadata_size);
+}
+
+Error write_model_raw(ModelKind kind, const ModelDims& dims, float rms_eps, float ln_eps,
+                      TensorFillRaw fill, void* ctx, std::uint8_t* out, std::size_t capacity,
+                      std::size_t* written, const char* metadata, std::size_t metadata_size) {
   TensorSpec specs[kMaxTensors];
   Error err = Error::kOk;
   const int n = expected_tensors(kind, dims, specs, &err);
@@ -290,12 +442,12 @@ Error write_model(ModelKind kind, const ModelDims& dims, float rms_eps, float ln
   for (int i = 0; i < n; ++i) {
     std::uint8_t* e = out + kModelHeaderSize + kTensorEntrySize * static_cast<std::size_t>(i);
     put_u16(e, static_cast<std::uint16_t>(specs[i].id));
-    put_u16(e + 2, static_cast<std::uint16_t>(DType::kF32));
+    put_u16(e + 2, static_cast<std::uint16_t>(specs[i].dtype));
     put_u32(e + 4, specs[i].rows);
     put_u32(e + 8, specs[i].cols);
     put_u32(e + 12, static_cast<std::uint32_t>(off));
-    fill(ctx, specs[i], reinterpret_cast<float*>(out + off));
-    off = align_up(off + static_cast<std::size_t>(specs[i].rows) * specs[i].cols * sizeof(float));
+    fill(ctx, specs[i], out + off);
+    off = align_up(off + static_cast<std::size_t>(specs[i].rows) * specs[i].cols * dtype_size(specs[i].dtype));
   }
   if (metadata_size > 0) {
     std::memcpy(out + off, metadata, metadata_size);

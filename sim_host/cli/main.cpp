@@ -2,6 +2,7 @@
 //   dreamchunk tasks                       list the simulated tasks
 //   dreamchunk sim --task T --policy P ... run episodes, report success (--json)
 //   dreamchunk collect --task T ...        record expert demonstrations
+//   dreamchunk quantize --in F --calib D --out Q   int8 world model (docs/quantization.md)
 #include <algorithm>
 #include <atomic>
 #include <chrono>
@@ -21,6 +22,7 @@
 #include "run/episode.hpp"
 #include "run/demo.hpp"
 #include "train/export.hpp"
+#include "quant/quantize.hpp"
 #include "run/eval.hpp"
 #include "run/plots.hpp"
 #include "servo_emu/servo_emu_command.hpp"
@@ -334,9 +336,9 @@ int main(int argc, char** argv) {
       std::fprintf(stderr, "dreamchunk info: %s\n", error.c_str());
       throw CLI::RuntimeError(1);
     }
-    const char* kinds[] = {"?", "jepa", "rssm", "flow_policy"};
+    const char* kinds[] = {"?", "jepa", "rssm", "flow_policy", "jepa_int8"};
     const auto k = static_cast<int>(m.view.kind);
-    std::printf("%s: %zu bytes, kind %s, %d tensors, CRC ok\n", info_file.c_str(), m.size, k >= 1 && k <= 3 ? kinds[k] : "?",
+    std::printf("%s: %zu bytes, kind %s, %d tensors, CRC ok\n", info_file.c_str(), m.size, k >= 1 && k <= 4 ? kinds[k] : "?",
                 m.view.tensor_count);
     const char* dims[] = {"obs", "action", "hidden", "embed", "latent", "action_hidden", "action_embed", "pred_hidden",
                           "deter", "stoch_cats", "stoch_classes", "blocks", "chunk", "time_features", "", ""};
@@ -345,6 +347,53 @@ int main(int argc, char** argv) {
       if (m.view.dims[i] != 0) std::printf(" %s=%u", dims[i], m.view.dims[i]);
     std::printf("\n");
     if (m.view.metadata != nullptr) std::printf("metadata: %.*s\n", static_cast<int>(m.view.metadata_size), m.view.metadata);
+  });
+
+  // quantize
+  CLI::App* qz = app.add_subcommand("quantize", "Quantize a float JEPA world model to int8, calibrated on demonstrations");
+  std::string qz_in, qz_calib, qz_out, qz_heldout;
+  std::string qz_policy = std::string(DC_SHIPPED_MODELS_DIR) + "/so101_pick_insert/policy.dcm";
+  int qz_candidates = 10;
+  qz->add_option("--in", qz_in, "Float JEPA model file (kind 1)")->required();
+  qz->add_option("--calib", qz_calib, "Calibration demonstrations (dreamchunk collect)")->required();
+  qz->add_option("--out", qz_out, "int8 model file to write (kind 4)")->required();
+  qz->add_option("--heldout", qz_heldout, "Held-out demonstrations: measure float vs int8 selection agreement");
+  qz->add_option("--policy", qz_policy, "Flow policy that samples the candidates of the agreement check")
+      ->capture_default_str();
+  qz->add_option("--candidates", qz_candidates, "N of the agreement check")->capture_default_str()->check(CLI::Range(1, 32));
+  qz->callback([&]() {
+    auto fail = [](const std::string& what) {
+      std::fprintf(stderr, "dreamchunk quantize: %s\n", what.c_str());
+      throw CLI::RuntimeError(1);
+    };
+    dc::train::LoadedModel fm, qm, pm;
+    DemoSet calib;
+    std::string error;
+    if (!dc::train::load_model_file(qz_in, &fm, &error)) fail(qz_in + ": " + error);
+    if (!read_demos(qz_calib, &calib, &error)) fail(qz_calib + ": " + error);
+    nlohmann::json meta = {{"quantized_from", qz_in}, {"calibration", qz_calib}, {"calibration_steps", calib.observations.size() / static_cast<std::size_t>(std::max(1, calib.obs_dim))}};
+    std::vector<std::uint8_t> bytes;
+    dc::quant::QuantizeReport rep;
+    if (!dc::quant::quantize_jepa(fm.view, calib, dc::quant::QuantizeOptions{}, meta.dump(), &bytes, &rep, &error)) fail(error);
+    FILE* f = std::fopen(qz_out.c_str(), "wb");
+    if (f == nullptr || std::fwrite(bytes.data(), 1, bytes.size(), f) != bytes.size() || std::fclose(f) != 0) fail("cannot write " + qz_out);
+    if (!dc::train::load_model_file(qz_out, &qm, &error)) fail(qz_out + " does not load back: " + error);
+    std::printf("%s: %zu bytes (float model %zu bytes), latent step %.6g, %zu encode + %zu dream calibration samples, %d saturated multipliers\n",
+                qz_out.c_str(), bytes.size(), fm.size, rep.latent_scale, rep.encode_samples, rep.predict_samples,
+                rep.saturated_multipliers);
+    if (!qz_heldout.empty()) {
+      DemoSet held;
+      if (!read_demos(qz_heldout, &held, &error)) fail(qz_heldout + ": " + error);
+      if (!dc::train::load_model_file(qz_policy, &pm, &error)) fail(qz_policy + ": " + error);
+      dc::quant::AgreementReport ar;
+      if (!dc::quant::measure_agreement(fm.view, qm.view, pm.view, held, qz_candidates, 1, &ar, &error)) fail(error);
+      std::printf("held-out agreement (N = %d): %zu of %zu ticks choose the same candidate (%.2f %%); "
+                  "clear-margin ticks %zu of %zu (%.2f %%); latent relative error: encode %.4f, dreams %.4f\n",
+                  qz_candidates, ar.agreeing, ar.ticks, 100.0 * static_cast<double>(ar.agreeing) / static_cast<double>(std::max<std::size_t>(ar.ticks, 1)),
+                  ar.clear_agreeing, ar.clear_ticks,
+                  100.0 * static_cast<double>(ar.clear_agreeing) / static_cast<double>(std::max<std::size_t>(ar.clear_ticks, 1)),
+                  ar.encode_rel_error, ar.dream_rel_error);
+    }
   });
 
   // demo (the README's first command)

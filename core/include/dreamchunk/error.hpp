@@ -27,6 +27,11 @@ enum class Error : std::uint8_t {
   kStaleBatch,
   kBadBatchShape,
   kBufferTooSmall,
+  // int8 model file (kind 4): the values of its quantization tensors.
+  kBadRequantMultiplier,
+  kBadRequantShift,
+  kBadQuantParams,
+  kBadLut,
 };
 
 // Stable, human-readable name ("bad_magic", ...), for logs and test messages.

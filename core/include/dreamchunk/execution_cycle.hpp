@@ -21,6 +21,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstring>
+#include <type_traits>
 
 #include "dreamchunk/candidate_pool.hpp"
 #include "dreamchunk/error.hpp"
@@ -83,7 +84,8 @@ struct BatchRequest {
 template <class Caps, class Model>
 class ExecutionCycle {
  public:
-  using Pool = CandidatePool<Caps>;
+  using Latent = typename ModelLatent<Model>::type;
+  using Pool = CandidatePool<Caps, Latent>;
 
   Error configure(const CycleConfig& c, Model* model) {
     configured_ = false;
@@ -222,8 +224,8 @@ class ExecutionCycle {
         const MatchResult m = match_latent(z_, front->phase(k), Pool::kZ, n, model_->latent_dim(),
                                            config_.selection, rng_);
         chosen = m.chosen;
-        telemetry_.nearest_distance = m.nearest_distance;
-        telemetry_.chosen_distance = m.chosen_distance;
+        telemetry_.nearest_distance = m.nearest_distance * distance_unit();
+        telemetry_.chosen_distance = m.chosen_distance * distance_unit();
         counters_.coverage_sum += m.nearest_distance;
         ++counters_.coverage_ticks;
       }
@@ -255,9 +257,19 @@ class ExecutionCycle {
   const float* action() const { return action_; }
   const TickTelemetry& telemetry() const { return telemetry_; }
   // Latent of the last encoded observation.
-  const float* observation_latent() const { return z_; }
+  const Latent* observation_latent() const { return z_; }
 
  private:
+  // Matching runs in the latent's own units; an int8 latent's distances are reported
+  // (telemetry, coverage) in the model's real units.
+  float distance_unit() const {
+    if constexpr (std::is_same<Latent, float>::value) {
+      return 1.0f;
+    } else {
+      return model_->latent_scale();
+    }
+  }
+
   void start_cycle(const float* obs) {
     ++cycle_;
     ++counters_.cycles;
@@ -267,9 +279,9 @@ class ExecutionCycle {
     back.reset(cycle_, tick_);
     request_pending_ = false;
     if (!obs_ok_) return;  // no request from an observation that cannot be trusted
-    std::memcpy(back.phase(0), z_, sizeof(float) * model_->latent_dim());
+    std::memcpy(back.phase(0), z_, sizeof(Latent) * model_->latent_dim());
     for (int j = 1; j < config_.candidates; ++j)
-      std::memcpy(back.phase(0) + j * Pool::kZ, z_, sizeof(float) * model_->latent_dim());
+      std::memcpy(back.phase(0) + j * Pool::kZ, z_, sizeof(Latent) * model_->latent_dim());
     back.columns_built = 1;
     request_.cycle = cycle_;
     request_.tick = tick_;
@@ -298,7 +310,7 @@ class ExecutionCycle {
   BatchRequest<Caps> request_;
   Pcg32 rng_;
   const float* action_ = nullptr;
-  alignas(64) float z_[Caps::kMaxLatent] = {};
+  alignas(64) Latent z_[Caps::kMaxLatent] = {};
   std::uint32_t tick_ = 0;
   std::uint32_t cycle_ = 0;
   int front_ = 0;

@@ -29,4 +29,11 @@ struct MatchResult {
 MatchResult match_latent(const float* z, const float* column, int ld, int n, int dim,
                          Selection selection, Pcg32& rng);
 
+// The int8 latents of the quantized model: the L2 choice is decided on the exact int32
+// squared distance (ties to the lowest index), so it is the same on every target.
+// Distances are reported in latent steps (sqrt of the integer); kNearestCos compares
+// integer dot products through a float cosine.
+MatchResult match_latent(const std::int8_t* z, const std::int8_t* column, int ld, int n, int dim,
+                         Selection selection, Pcg32& rng);
+
 }  // namespace dc

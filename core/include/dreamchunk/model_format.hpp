@@ -30,9 +30,11 @@ enum class ModelKind : std::uint16_t {
   kJepa = 1,  // LeWM / EB-JEPA: deterministic latent, SPEC section 2
   kRssm = 2,  // R2-Dreamer style RSSM, argmax prior in dreams
   kFlowPolicy = 3,  // flow-matching chunk policy (SPEC section 4), the simulated VLA
+  kJepaInt8 = 4,  // the JEPA model quantized to int8 (docs/quantization.md)
 };
 
-enum class DType : std::uint16_t { kF32 = 1 };
+enum class DType : std::uint16_t { kF32 = 1, kI8 = 2, kI16 = 3, kI32 = 4 };
+std::size_t dtype_size(DType t);
 
 // Header dimension slots. A kind uses the slots it needs; the others must be zero.
 enum Dim : int {
@@ -83,6 +85,11 @@ enum class TensorId : std::uint16_t {
   // (Linear + RMSNorm + SiLU) and the output Linear to H x A.
   kPolObsMean, kPolObsStd, kPolActMean, kPolActStd,
   kPolW0, kPolB0, kPolNorm0, kPolW1, kPolB1, kPolNorm1, kPolW2, kPolB2, kPolNorm2, kPolW3, kPolB3,
+  // int8 JEPA (kind 4): the per-tensor constants (QParam slots), then per Linear its
+  // per-channel requantization (out x 2: multiplier, shift) and per hidden layer the
+  // SiLU table. Weights, biases and norms reuse the float ids with integer dtypes.
+  kQParams, kQEncRq0, kQEncLut0, kQEncRq1, kQProjRq0, kQProjLut0, kQProjRq1,
+  kQActRq0, kQActLut0, kQActRq1, kQPredRq0, kQPredLut0, kQPredRq1, kQPredLut1, kQPredRq2,
   kTensorIdEnd
 };
 
@@ -92,7 +99,26 @@ struct TensorSpec {
   TensorId id;
   std::uint32_t rows;  // vectors are rows x 1
   std::uint32_t cols;
+  DType dtype = DType::kF32;
 };
+
+// Slots of the int8 JEPA's kQParams tensor (int32 each; docs/quantization.md). The
+// norm triples are (epsilon in the squared input domain, gamma multiplier, gamma shift).
+enum QParam : int {
+  kQpObsMultiplier = 0, kQpObsShift,  // Q16.16 observation -> int16 input
+  kQpActMultiplier, kQpActShift,      // Q16.16 action -> int16 input
+  kQpEnc0Eps, kQpEnc0GammaM, kQpEnc0GammaShift,
+  kQpProj0Eps, kQpProj0GammaM, kQpProj0GammaShift,
+  kQpAct0Eps, kQpAct0GammaM, kQpAct0GammaShift,
+  kQpPred0Eps, kQpPred0GammaM, kQpPred0GammaShift,
+  kQpPred1Eps, kQpPred1GammaM, kQpPred1GammaShift,
+  kQpLatentLnEps, kQpLatentLnGammaM, kQpLatentLnGammaShift,
+  kQpPredLnEps, kQpPredLnGammaM, kQpPredLnGammaShift,
+  kQpResidualMultiplier, kQpResidualShift,  // z (latent step) -> predictor LayerNorm input
+  kQpLatentScaleBits,  // f32 bits of the latent step: telemetry distances only
+  kQParamCount
+};
+constexpr int kQInputFracBits = 16;  // float inputs enter as Q16.16
 
 // The tensors a kind needs, in file order, with shapes derived from the dimensions.
 // Returns the count, or -1 with *err set for an unknown kind or unusable dimensions.
@@ -105,11 +131,17 @@ struct ModelView {
   float ln_eps = 0.0f;
   int tensor_count = 0;
   TensorSpec specs[kMaxTensors] = {};
-  const float* data[kMaxTensors] = {};  // points into the parsed span
+  const float* data[kMaxTensors] = {};  // f32 tensors: points into the parsed span; else null
+  const std::uint8_t* bytes[kMaxTensors] = {};  // every tensor, whatever its dtype
   const char* metadata = nullptr;  // the metadata block, not NUL-terminated; null if none
   std::uint32_t metadata_size = 0;
 
   const float* tensor(TensorId id) const;
+  // Integer tensors; null if absent or of another dtype.
+  const std::int8_t* tensor_i8(TensorId id) const;
+  const std::int16_t* tensor_i16(TensorId id) const;
+  const std::int32_t* tensor_i32(TensorId id) const;
+  const TensorSpec* spec(TensorId id) const;
 };
 
 // Validates `file` (header, CRC, layer table, shapes) and fills `out` with pointers
@@ -118,6 +150,12 @@ Error parse_model(ByteSpan file, ModelView* out);
 
 // Writing (host tools and tests). fill() writes spec.rows * spec.cols floats.
 using TensorFill = void (*)(void* ctx, const TensorSpec& spec, float* dst);
+
+// Any dtype: fill writes dtype_size(spec.dtype) * rows * cols bytes.
+using TensorFillRaw = void (*)(void* ctx, const TensorSpec& spec, void* dst);
+Error write_model_raw(ModelKind kind, const ModelDims& dims, float rms_eps, float ln_eps,
+                      TensorFillRaw fill, void* ctx, std::uint8_t* out, std::size_t capacity,
+                      std::size_t* written, const char* metadata = nullptr, std::size_t metadata_size = 0);
 
 // metadata_size > 0 adds the metadata block (and sets kFlagMetadata).
 std::size_t model_file_size(ModelKind kind, const ModelDims& dims, std::size_t metadata_size = 0);

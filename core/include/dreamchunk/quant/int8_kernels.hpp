@@ -1,0 +1,52 @@
+// Integer kernels of the int8 world models, batched over candidates
+// (docs/quantization.md). Activations live in int16 buffers, row r of X is candidate r,
+// rows `ld` elements apart; a value in the int8 range is simply an int16 in
+// [-127, 127]. Weights are int8, row-major out x in, as stored in the model file.
+// Every kernel is integer-only and exact; linear() may use an optimised twin (SSE4.1 /
+// AVX2, NEON, Cortex-M7 SMLAD), linear_reference() is the plain loop it must equal.
+#pragma once
+
+#include <cstdint>
+
+namespace dc {
+namespace q {
+
+// The per-tensor constants of a norm layer (written by `dreamchunk quantize`).
+struct NormParams {
+  std::int32_t eps = 0;               // epsilon in the squared input domain (x dim^2 for LayerNorm)
+  std::int32_t gamma_multiplier = 0;  // (normalised Q11 x gamma_q) -> output domain
+  std::int32_t gamma_shift = 0;
+};
+
+// Y[r][o] = clamp(MBQM(bias[o] + sum_i W[o][i] X[r][i], requant[2o], requant[2o+1]), lo, hi)
+// for r < n, o < out. requant holds (multiplier, shift) per output channel. The caller
+// guarantees the int32 accumulator cannot overflow (the loader's bounds on in).
+void linear(const std::int8_t* W, const std::int32_t* bias, const std::int32_t* requant, int out,
+            int in, const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy, std::int32_t lo,
+            std::int32_t hi);
+void linear_reference(const std::int8_t* W, const std::int32_t* bias, const std::int32_t* requant,
+                      int out, int in, const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy,
+                      std::int32_t lo, std::int32_t hi);
+// The name of the twin linear() runs on this build ("reference", "avx2", "neon", "m7-smlad").
+const char* linear_variant();
+
+// SiLU through a 257-entry table over the int16 input range: entry j holds
+// round(128 * silu(s_t (256 j - 32768)) / s_a); linear interpolation between entries,
+// the result rounded to int8 [-127, 127].
+std::int32_t silu_lut(std::int32_t t, const std::int16_t* lut);
+constexpr int kSiluLutSize = 257;
+
+// In place, per row: h (int16 domain) -> RMSNorm -> x gamma -> SiLU (int8 range).
+void rms_norm_silu(std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
+                   const NormParams& p, const std::int16_t* lut);
+
+// Per row: LayerNorm of X (int16 domain) -> x gamma + beta -> int8 Y.
+void layer_norm(const std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
+                const std::int32_t* beta, const NormParams& p, std::int8_t* Y, int ldy);
+
+// Exact squared Euclidean distance and dot product of two int8 vectors (dim <= 65536).
+std::int32_t squared_distance(const std::int8_t* a, const std::int8_t* b, int dim);
+std::int32_t dot(const std::int8_t* a, const std::int8_t* b, int dim);
+
+}  // namespace q
+}  // namespace dc

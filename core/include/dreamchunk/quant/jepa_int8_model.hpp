@@ -1,0 +1,190 @@
+// The JEPA world model quantized to int8 (model kind 4, docs/quantization.md): the same
+// network as JepaModel (SPEC section 2), integer-only inference. Weights int8 per output
+// channel, biases int32, activations int8 (int16 before the norms and at the float
+// inputs), RMSNorm / LayerNorm in fixed point, SiLU by table. The latent is int8 with one
+// step for every encode and every dream, so the matcher's integer L2 decides exactly.
+//
+// Interface of ExecutionCycle's models: bind / encode / predict / *_dim; Latent = int8.
+// Observations and actions arrive as floats (board and policy) and are converted to
+// Q16.16 by their bit patterns (q::float_to_fixed): no float arithmetic past that point.
+#pragma once
+
+#include <cstdint>
+
+#include "dreamchunk/layers.hpp"
+#include "dreamchunk/model_format.hpp"
+#include "dreamchunk/quant/fixed_point.hpp"
+#include "dreamchunk/quant/int8_kernels.hpp"
+
+namespace dc {
+
+struct Int8DenseLayer {
+  const std::int8_t* w = nullptr;
+  const std::int32_t* b = nullptr;
+  const std::int32_t* rq = nullptr;   // out x (multiplier, shift)
+  const std::int16_t* norm = nullptr;  // RMSNorm gamma (int16) or null
+  const std::int16_t* lut = nullptr;   // SiLU table or null
+  q::NormParams np;
+  int out = 0;
+  int in = 0;
+
+  bool bind(const ModelView& v, TensorId weight, TensorId requant, TensorId table) {
+    const auto id = static_cast<int>(weight);
+    w = v.tensor_i8(weight);
+    b = v.tensor_i32(static_cast<TensorId>(id + 1));
+    rq = v.tensor_i32(requant);
+    const bool with_norm = table != TensorId::kTensorIdEnd;
+    norm = with_norm ? v.tensor_i16(static_cast<TensorId>(id + 2)) : nullptr;
+    lut = with_norm ? v.tensor_i16(table) : nullptr;
+    const TensorSpec* s = v.spec(weight);
+    if (s == nullptr) return false;
+    out = static_cast<int>(s->rows);
+    in = static_cast<int>(s->cols);
+    return w != nullptr && b != nullptr && rq != nullptr && (!with_norm || (norm != nullptr && lut != nullptr));
+  }
+
+  // Y = requant(W X + b), clamped to [lo, hi].
+  void apply(const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy, std::int32_t lo,
+             std::int32_t hi) const {
+    q::linear(w, b, rq, out, in, X, ldx, n, Y, ldy, lo, hi);
+  }
+
+  // Y = SiLU(RMSNorm(W X + b)) in the int8 range.
+  void apply_norm_silu(const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy) const {
+    q::linear(w, b, rq, out, in, X, ldx, n, Y, ldy, -32767, 32767);
+    q::rms_norm_silu(Y, ldy, n, out, norm, np, lut);
+  }
+};
+
+template <class Caps>
+class JepaInt8Model {
+ public:
+  static constexpr ModelKind kKind = ModelKind::kJepaInt8;
+  using Latent = std::int8_t;
+
+  Error bind(const ModelView& v) {
+    bound_ = false;
+    if (v.kind != kKind) return Error::kWrongModelKind;
+    const ModelDims& d = v.dims;
+    obs_ = static_cast<int>(d[kDimObs]);
+    act_ = static_cast<int>(d[kDimAction]);
+    latent_ = static_cast<int>(d[kDimLatent]);
+    const int ae = static_cast<int>(d[kDimActionEmbed]);
+    int width = max_of(static_cast<int>(d[kDimHidden]), static_cast<int>(d[kDimEmbed]));
+    width = max_of(width, max_of(latent_ + ae, static_cast<int>(d[kDimPredHidden])));
+    width = max_of(width, max_of(static_cast<int>(d[kDimActionHidden]), max_of(obs_, act_)));
+    if (obs_ > Caps::kMaxObs || act_ > Caps::kMaxAction || latent_ > Caps::kMaxLatent ||
+        width > Caps::kMaxWidth)
+      return Error::kOverCapacity;
+    constexpr TensorId kNone = TensorId::kTensorIdEnd;
+    bool ok = enc0_.bind(v, TensorId::kEncW0, TensorId::kQEncRq0, TensorId::kQEncLut0) &&
+              enc1_.bind(v, TensorId::kEncW1, TensorId::kQEncRq1, kNone) &&
+              proj0_.bind(v, TensorId::kProjW0, TensorId::kQProjRq0, TensorId::kQProjLut0) &&
+              proj1_.bind(v, TensorId::kProjW1, TensorId::kQProjRq1, kNone) &&
+              act0_.bind(v, TensorId::kActW0, TensorId::kQActRq0, TensorId::kQActLut0) &&
+              act1_.bind(v, TensorId::kActW1, TensorId::kQActRq1, kNone) &&
+              pred0_.bind(v, TensorId::kPredW0, TensorId::kQPredRq0, TensorId::kQPredLut0) &&
+              pred1_.bind(v, TensorId::kPredW1, TensorId::kQPredRq1, TensorId::kQPredLut1) &&
+              pred2_.bind(v, TensorId::kPredW2, TensorId::kQPredRq2, kNone);
+    qp_ = v.tensor_i32(TensorId::kQParams);
+    latent_ln_gamma_ = v.tensor_i16(TensorId::kLatentLnScale);
+    latent_ln_beta_ = v.tensor_i32(TensorId::kLatentLnBias);
+    pred_ln_gamma_ = v.tensor_i16(TensorId::kPredLnScale);
+    pred_ln_beta_ = v.tensor_i32(TensorId::kPredLnBias);
+    ok = ok && qp_ != nullptr && latent_ln_gamma_ != nullptr && latent_ln_beta_ != nullptr &&
+         pred_ln_gamma_ != nullptr && pred_ln_beta_ != nullptr;
+    if (!ok) return Error::kBadLayerTable;
+    enc0_.np = norm_params(kQpEnc0Eps);
+    proj0_.np = norm_params(kQpProj0Eps);
+    act0_.np = norm_params(kQpAct0Eps);
+    pred0_.np = norm_params(kQpPred0Eps);
+    pred1_.np = norm_params(kQpPred1Eps);
+    latent_ln_ = norm_params(kQpLatentLnEps);
+    pred_ln_ = norm_params(kQpPredLnEps);
+    const auto bits = static_cast<std::uint32_t>(qp_[kQpLatentScaleBits]);
+    std::memcpy(&latent_scale_, &bits, sizeof latent_scale_);
+    bound_ = true;
+    return Error::kOk;
+  }
+
+  bool bound() const { return bound_; }
+  int obs_dim() const { return obs_; }
+  int action_dim() const { return act_; }
+  int latent_dim() const { return latent_; }
+  // Real value of one latent step (for reporting distances; selection never uses it).
+  float latent_scale() const { return latent_scale_; }
+
+  // z = e(o): one observation to its int8 latent.
+  void encode(const float* obs, std::int8_t* z) {
+    to_input(obs, obs_, qp_[kQpObsMultiplier], qp_[kQpObsShift], a_);
+    enc0_.apply_norm_silu(a_, kW, 1, b_, kW);
+    enc1_.apply(b_, kW, 1, a_, kW, -127, 127);
+    proj0_.apply_norm_silu(a_, kW, 1, b_, kW);
+    proj1_.apply(b_, kW, 1, a_, kW, -32767, 32767);
+    q::layer_norm(a_, kW, 1, latent_, latent_ln_gamma_, latent_ln_beta_, latent_ln_, z, latent_);
+  }
+
+  // z_next[r] = f(z[r], a[r]) for r < n candidates (one dream step, batched).
+  void predict(int n, const std::int8_t* z, int ldz, const float* a, int lda, std::int8_t* z_next, int ldn) {
+    for (int r = 0; r < n; ++r)
+      to_input(a + static_cast<long>(r) * lda, act_, qp_[kQpActMultiplier], qp_[kQpActShift], a_ + r * kW);
+    act0_.apply_norm_silu(a_, kW, n, b_, kW);
+    // [z; e_a] in a_: the action embedding after z, in its own step (the predictor's
+    // weight columns for it are quantized against that step, docs/quantization.md).
+    act1_.apply(b_, kW, n, a_ + latent_, kW, -127, 127);
+    for (int r = 0; r < n; ++r) {
+      const std::int8_t* zr = z + static_cast<long>(r) * ldz;
+      std::int16_t* row = a_ + r * kW;
+      for (int i = 0; i < latent_; ++i) row[i] = zr[i];
+    }
+    pred0_.apply_norm_silu(a_, kW, n, b_, kW);
+    pred1_.apply_norm_silu(b_, kW, n, a_, kW);
+    pred2_.apply(a_, kW, n, b_, kW, -32767, 32767);
+    const std::int32_t rm = qp_[kQpResidualMultiplier], rs = qp_[kQpResidualShift];
+    for (int r = 0; r < n; ++r) {
+      std::int16_t* row = b_ + r * kW;
+      const std::int8_t* zr = z + static_cast<long>(r) * ldz;
+      for (int i = 0; i < latent_; ++i) {
+        const std::int32_t v = row[i] + q::multiply_by_quantized_multiplier(zr[i], rm, rs);
+        row[i] = static_cast<std::int16_t>(q::clamp_i32(v, -32767, 32767));  // pred(.) + z
+      }
+    }
+    q::layer_norm(b_, kW, n, latent_, pred_ln_gamma_, pred_ln_beta_, pred_ln_, z_next, ldn);
+  }
+
+ private:
+  static constexpr int kW = Caps::kMaxWidth;
+  static constexpr int kN = Caps::kMaxCandidates;
+
+  q::NormParams norm_params(int eps_slot) const {
+    q::NormParams p;
+    p.eps = qp_[eps_slot];
+    p.gamma_multiplier = qp_[eps_slot + 1];
+    p.gamma_shift = qp_[eps_slot + 2];
+    return p;
+  }
+
+  // Float input -> Q16.16 (bit pattern) -> int16 step of the first layer.
+  static void to_input(const float* x, int dim, std::int32_t m, std::int32_t shift, std::int16_t* out) {
+    for (int i = 0; i < dim; ++i) {
+      const std::int32_t fixed = q::float_to_fixed(x[i], kQInputFracBits);
+      out[i] = static_cast<std::int16_t>(q::clamp_i32(q::multiply_by_quantized_multiplier(fixed, m, shift), -32767, 32767));
+    }
+  }
+
+  Int8DenseLayer enc0_, enc1_, proj0_, proj1_, act0_, act1_, pred0_, pred1_, pred2_;
+  const std::int32_t* qp_ = nullptr;
+  const std::int16_t* latent_ln_gamma_ = nullptr;
+  const std::int32_t* latent_ln_beta_ = nullptr;
+  const std::int16_t* pred_ln_gamma_ = nullptr;
+  const std::int32_t* pred_ln_beta_ = nullptr;
+  q::NormParams latent_ln_, pred_ln_;
+  float latent_scale_ = 0.0f;
+  int obs_ = 0, act_ = 0, latent_ = 0;
+  bool bound_ = false;
+  // Scratch activations for a batch of candidates, rows kW int16 apart.
+  alignas(16) std::int16_t a_[kN * kW] = {};
+  alignas(16) std::int16_t b_[kN * kW] = {};
+};
+
+}  // namespace dc

@@ -1,0 +1,455 @@
+#include "quant/quantize.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <map>
+#include <memory>
+
+#include "dreamchunk/capacity.hpp"
+#include "dreamchunk/candidate_pool.hpp"
+#include "dreamchunk/jepa_model.hpp"
+#include "dreamchunk/latent_matcher.hpp"
+#include "dreamchunk/quant/fixed_point.hpp"
+#include "dreamchunk/quant/int8_kernels.hpp"
+#include "dreamchunk/quant/jepa_int8_model.hpp"
+#include "policy/flow_policy.hpp"
+
+namespace dc {
+namespace quant {
+namespace {
+
+using Vec = std::vector<double>;
+
+// A float Linear (+ RMSNorm) of the source file, in double.
+struct FLayer {
+  const float* w = nullptr;
+  const float* b = nullptr;
+  const float* g = nullptr;
+  int out = 0, in = 0;
+  TensorId id{};
+  void bind(const ModelView& v, TensorId weight, bool norm) {
+    id = weight;
+    w = v.tensor(weight);
+    b = v.tensor(static_cast<TensorId>(static_cast<int>(weight) + 1));
+    g = norm ? v.tensor(static_cast<TensorId>(static_cast<int>(weight) + 2)) : nullptr;
+    const TensorSpec* s = v.spec(weight);
+    out = static_cast<int>(s->rows);
+    in = static_cast<int>(s->cols);
+  }
+  Vec linear(const Vec& x) const {
+    Vec y(static_cast<std::size_t>(out));
+    for (int o = 0; o < out; ++o) {
+      double acc = b[o];
+      for (int i = 0; i < in; ++i) acc += static_cast<double>(w[o * in + i]) * x[static_cast<std::size_t>(i)];
+      y[static_cast<std::size_t>(o)] = acc;
+    }
+    return y;
+  }
+};
+
+double silu(double x) { return x / (1.0 + std::exp(-x)); }
+
+// Largest |value| seen per quantization domain.
+struct Range {
+  double max_abs = 0.0;
+  void see(const Vec& v) {
+    for (double x : v) max_abs = std::max(max_abs, std::fabs(x));
+  }
+};
+
+struct HiddenStats {
+  Range h, t, a;  // pre-norm, post-norm x gamma (SiLU input), SiLU output
+};
+
+// The float network in double, recording ranges when `stats` is set.
+struct FloatJepa {
+  FLayer enc0, enc1, proj0, proj1, act0, act1, pred0, pred1, pred2;
+  const float *lln_g, *lln_b, *pln_g, *pln_b;
+  double rms_eps, ln_eps;
+  int obs, act, latent;
+
+  explicit FloatJepa(const ModelView& v) {
+    enc0.bind(v, TensorId::kEncW0, true);
+    enc1.bind(v, TensorId::kEncW1, false);
+    proj0.bind(v, TensorId::kProjW0, true);
+    proj1.bind(v, TensorId::kProjW1, false);
+    act0.bind(v, TensorId::kActW0, true);
+    act1.bind(v, TensorId::kActW1, false);
+    pred0.bind(v, TensorId::kPredW0, true);
+    pred1.bind(v, TensorId::kPredW1, true);
+    pred2.bind(v, TensorId::kPredW2, false);
+    lln_g = v.tensor(TensorId::kLatentLnScale);
+    lln_b = v.tensor(TensorId::kLatentLnBias);
+    pln_g = v.tensor(TensorId::kPredLnScale);
+    pln_b = v.tensor(TensorId::kPredLnBias);
+    rms_eps = v.rms_eps;
+    ln_eps = v.ln_eps;
+    obs = static_cast<int>(v.dims[kDimObs]);
+    act = static_cast<int>(v.dims[kDimAction]);
+    latent = static_cast<int>(v.dims[kDimLatent]);
+  }
+
+  Vec hidden(const FLayer& l, const Vec& x, HiddenStats* s) const {
+    Vec h = l.linear(x);
+    double ss = 0;
+    for (double e : h) ss += e * e;
+    const double inv = 1.0 / std::sqrt(ss / static_cast<double>(h.size()) + rms_eps);
+    Vec t(h.size()), a(h.size());
+    for (std::size_t i = 0; i < h.size(); ++i) {
+      t[i] = h[i] * inv * l.g[i];
+      a[i] = silu(t[i]);
+    }
+    if (s != nullptr) {
+      s->h.see(h);
+      s->t.see(t);
+      s->a.see(a);
+    }
+    return a;
+  }
+
+  Vec layer_norm(const Vec& x, const float* g, const float* b) const {
+    double mean = 0;
+    for (double e : x) mean += e;
+    mean /= static_cast<double>(x.size());
+    double var = 0;
+    for (double e : x) var += (e - mean) * (e - mean);
+    var /= static_cast<double>(x.size());
+    const double inv = 1.0 / std::sqrt(var + ln_eps);
+    Vec y(x.size());
+    for (std::size_t i = 0; i < x.size(); ++i) y[i] = (x[i] - mean) * inv * g[i] + b[i];
+    return y;
+  }
+};
+
+struct Calibration {
+  Range obs, act, embed, latent_in, action_embed, pred_out, pred_ln_in, z;
+  HiddenStats enc0, proj0, act0, pred0, pred1;
+};
+
+Vec encode(const FloatJepa& m, const float* o, Calibration* c) {
+  Vec x(o, o + m.obs);
+  if (c != nullptr) c->obs.see(x);
+  const Vec e = m.enc1.linear(m.hidden(m.enc0, x, c ? &c->enc0 : nullptr));
+  if (c != nullptr) c->embed.see(e);
+  const Vec v = m.proj1.linear(m.hidden(m.proj0, e, c ? &c->proj0 : nullptr));
+  if (c != nullptr) c->latent_in.see(v);
+  Vec z = m.layer_norm(v, m.lln_g, m.lln_b);
+  if (c != nullptr) c->z.see(z);
+  return z;
+}
+
+Vec predict(const FloatJepa& m, const Vec& z, const float* a, Calibration* c) {
+  Vec x(a, a + m.act);
+  if (c != nullptr) c->act.see(x);
+  const Vec ea = m.act1.linear(m.hidden(m.act0, x, c ? &c->act0 : nullptr));
+  if (c != nullptr) c->action_embed.see(ea);
+  Vec in = z;
+  in.insert(in.end(), ea.begin(), ea.end());
+  const Vec p = m.pred2.linear(m.hidden(m.pred1, m.hidden(m.pred0, in, c ? &c->pred0 : nullptr), c ? &c->pred1 : nullptr));
+  if (c != nullptr) c->pred_out.see(p);
+  Vec r(p.size());
+  for (std::size_t i = 0; i < p.size(); ++i) r[i] = p[i] + z[i];
+  if (c != nullptr) c->pred_ln_in.see(r);
+  Vec zn = m.layer_norm(r, m.pln_g, m.pln_b);
+  if (c != nullptr) c->z.see(zn);
+  return zn;
+}
+
+// real ratio -> (M, shift) for q::multiply_by_quantized_multiplier.
+std::pair<std::int32_t, std::int32_t> quantize_multiplier(double r, int* saturated) {
+  if (!(r > 0.0)) r = std::ldexp(1.0, -40);
+  int e = 0;
+  const double f = std::frexp(r, &e);  // r = f 2^e, f in [0.5, 1)
+  auto m = static_cast<std::int64_t>(std::llround(f * 2147483648.0));
+  if (m == (std::int64_t{1} << 31)) {
+    m >>= 1;
+    ++e;
+  }
+  if (e < q::kMinShift || e > q::kMaxShift) {
+    ++*saturated;
+    e = std::clamp(e, q::kMinShift, q::kMaxShift);
+  }
+  return {static_cast<std::int32_t>(m), e};
+}
+
+template <class T>
+std::vector<std::uint8_t> bytes_of(const std::vector<T>& v) {
+  std::vector<std::uint8_t> b(v.size() * sizeof(T));
+  if (!b.empty()) std::memcpy(b.data(), v.data(), b.size());
+  return b;
+}
+
+std::int32_t round_i32(double x) {
+  return static_cast<std::int32_t>(std::clamp(std::llround(x), static_cast<long long>(INT32_MIN) + 1,
+                                              static_cast<long long>(INT32_MAX)));
+}
+
+// Step of an int8 or int16 domain from its calibrated range.
+double step_of(const Range& r, int qmax, double headroom) {
+  return std::max(r.max_abs, 1e-6) * headroom / qmax;
+}
+
+struct Builder {
+  std::map<TensorId, std::vector<std::uint8_t>> tensors;
+  std::vector<std::int32_t> qp = std::vector<std::int32_t>(kQParamCount, 0);
+  int saturated = 0;
+
+  void set_multiplier(int slot_m, int slot_shift, double r) {
+    const auto ms = quantize_multiplier(r, &saturated);
+    qp[static_cast<std::size_t>(slot_m)] = ms.first;
+    qp[static_cast<std::size_t>(slot_shift)] = ms.second;
+  }
+
+  // Linear from input step s_in to output step s_out; columns >= split scaled by
+  // column_ratio (the predictor's action-embedding columns, see docs/quantization.md).
+  void linear(const FLayer& l, TensorId rq_id, double s_in, double s_out, int split = -1, double column_ratio = 1.0) {
+    std::vector<std::int8_t> w(static_cast<std::size_t>(l.out) * l.in);
+    std::vector<std::int32_t> b(static_cast<std::size_t>(l.out)), rq(static_cast<std::size_t>(l.out) * 2);
+    for (int o = 0; o < l.out; ++o) {
+      auto eff = [&](int i) {
+        const double x = l.w[o * l.in + i];
+        return split >= 0 && i >= split ? x * column_ratio : x;
+      };
+      double mx = 0;
+      for (int i = 0; i < l.in; ++i) mx = std::max(mx, std::fabs(eff(i)));
+      const double s_w = mx > 0 ? mx / 127.0 : 1.0;
+      for (int i = 0; i < l.in; ++i)
+        w[static_cast<std::size_t>(o) * l.in + i] = static_cast<std::int8_t>(std::clamp<long>(std::lround(eff(i) / s_w), -127, 127));
+      b[static_cast<std::size_t>(o)] = round_i32(l.b[o] / (s_in * s_w));
+      const auto ms = quantize_multiplier(s_in * s_w / s_out, &saturated);
+      rq[2 * static_cast<std::size_t>(o)] = ms.first;
+      rq[2 * static_cast<std::size_t>(o) + 1] = ms.second;
+    }
+    tensors[l.id] = bytes_of(w);
+    tensors[static_cast<TensorId>(static_cast<int>(l.id) + 1)] = bytes_of(b);
+    tensors[rq_id] = bytes_of(rq);
+  }
+
+  // gamma (int16, per-tensor step) and the norm's constants: eps in the squared input
+  // domain (times dim^2 for LayerNorm), gamma multiplier Q11 x gamma -> output step.
+  double gamma(const float* g, int dim, TensorId id) {
+    double mx = 0;
+    for (int i = 0; i < dim; ++i) mx = std::max(mx, std::fabs(static_cast<double>(g[i])));
+    const double s_g = mx > 0 ? mx / 32767.0 : 1.0;
+    std::vector<std::int16_t> gq(static_cast<std::size_t>(dim));
+    for (int i = 0; i < dim; ++i) gq[static_cast<std::size_t>(i)] = static_cast<std::int16_t>(std::lround(g[i] / s_g));
+    tensors[id] = bytes_of(gq);
+    return s_g;
+  }
+
+  void hidden(const FLayer& l, TensorId rq_id, TensorId lut_id, int eps_slot, double s_in, const HiddenStats& st,
+              double rms_eps, double* s_a_out, int split = -1, double column_ratio = 1.0) {
+    const double s_h = step_of(st.h, 32767, 1.25), s_t = step_of(st.t, 32767, 1.1), s_a = step_of(st.a, 127, 1.0);
+    linear(l, rq_id, s_in, s_h, split, column_ratio);
+    const double s_g = gamma(l.g, l.out, static_cast<TensorId>(static_cast<int>(l.id) + 2));
+    qp[static_cast<std::size_t>(eps_slot)] = round_i32(rms_eps / (s_h * s_h));
+    set_multiplier(eps_slot + 1, eps_slot + 2, s_g / (2048.0 * s_t));
+    std::vector<std::int16_t> lut(q::kSiluLutSize);
+    for (int j = 0; j < q::kSiluLutSize; ++j) {
+      const double t = (256.0 * j - 32768.0) * s_t;
+      lut[static_cast<std::size_t>(j)] =
+          static_cast<std::int16_t>(std::clamp<long>(std::lround(128.0 * silu(t) / s_a), -127 * 128, 127 * 128));
+    }
+    tensors[lut_id] = bytes_of(lut);
+    *s_a_out = s_a;
+  }
+
+  void layer_norm(const float* g, const float* b, int dim, TensorId g_id, int eps_slot, double s_v, double ln_eps,
+                  double s_z) {
+    const double s_g = gamma(g, dim, g_id);
+    std::vector<std::int32_t> bq(static_cast<std::size_t>(dim));
+    for (int i = 0; i < dim; ++i) bq[static_cast<std::size_t>(i)] = round_i32(b[i] / s_z);
+    tensors[static_cast<TensorId>(static_cast<int>(g_id) + 1)] = bytes_of(bq);
+    qp[static_cast<std::size_t>(eps_slot)] = round_i32(ln_eps / (s_v * s_v) * dim * static_cast<double>(dim));
+    set_multiplier(eps_slot + 1, eps_slot + 2, s_g / (2048.0 * s_z));
+  }
+};
+
+void fill_from(void* ctx, const TensorSpec& spec, void* dst) {
+  auto* b = static_cast<Builder*>(ctx);
+  const std::vector<std::uint8_t>& src = spec.id == TensorId::kQParams ? bytes_of(b->qp) : b->tensors[spec.id];
+  const std::size_t n = static_cast<std::size_t>(spec.rows) * spec.cols * dtype_size(spec.dtype);
+  if (src.size() == n) std::memcpy(dst, src.data(), n);
+}
+
+}  // namespace
+
+bool quantize_jepa(const ModelView& fm, const sim::DemoSet& calib, const QuantizeOptions& opt,
+                   const std::string& metadata_json, std::vector<std::uint8_t>* file, QuantizeReport* report,
+                   std::string* error) {
+  if (fm.kind != ModelKind::kJepa) {
+    *error = "the float model is not a JEPA model (kind 1)";
+    return false;
+  }
+  const FloatJepa m(fm);
+  if (calib.obs_dim != m.obs || calib.action_dim != m.act) {
+    *error = "calibration demonstrations do not match the model's observation / action sizes";
+    return false;
+  }
+  Calibration c;
+  QuantizeReport rep;
+  const auto steps = calib.observations.size() / static_cast<std::size_t>(m.obs);
+  for (std::size_t t = 0; t < steps; ++t) {
+    encode(m, calib.observations.data() + t * m.obs, &c);
+    ++rep.encode_samples;
+  }
+  // Dreams along the demonstrated actions, as long as the pool's.
+  for (const sim::DemoEpisode& ep : calib.episodes) {
+    for (std::uint64_t s = 0; s + 1 < ep.length; s += static_cast<std::uint64_t>(opt.rollout_stride)) {
+      Vec z = encode(m, calib.observations.data() + (ep.start + s) * m.obs, nullptr);
+      for (std::uint64_t k = s; k < ep.length && k < s + static_cast<std::uint64_t>(opt.rollout_length); ++k) {
+        z = predict(m, z, calib.actions.data() + (ep.start + k) * m.act, &c);
+        ++rep.predict_samples;
+      }
+    }
+  }
+  if (rep.encode_samples == 0 || rep.predict_samples == 0) {
+    *error = "no calibration samples in the demonstrations";
+    return false;
+  }
+
+  Builder b;
+  const double s_obs = step_of(c.obs, 32767, 1.25), s_act = step_of(c.act, 32767, 1.25);
+  const double s_e = step_of(c.embed, 127, 1.0), s_ea = step_of(c.action_embed, 127, 1.0);
+  const double s_vl = step_of(c.latent_in, 32767, 1.25), s_vp = step_of(c.pred_ln_in, 32767, 1.25);
+  const double s_z = step_of(c.z, 127, 1.0);
+  const double q16 = std::ldexp(1.0, -kQInputFracBits);
+  b.set_multiplier(kQpObsMultiplier, kQpObsShift, q16 / s_obs);
+  b.set_multiplier(kQpActMultiplier, kQpActShift, q16 / s_act);
+  double s_a = 0;
+  b.hidden(m.enc0, TensorId::kQEncRq0, TensorId::kQEncLut0, kQpEnc0Eps, s_obs, c.enc0, m.rms_eps, &s_a);
+  b.linear(m.enc1, TensorId::kQEncRq1, s_a, s_e);
+  b.hidden(m.proj0, TensorId::kQProjRq0, TensorId::kQProjLut0, kQpProj0Eps, s_e, c.proj0, m.rms_eps, &s_a);
+  b.linear(m.proj1, TensorId::kQProjRq1, s_a, s_vl);
+  b.layer_norm(m.lln_g, m.lln_b, m.latent, TensorId::kLatentLnScale, kQpLatentLnEps, s_vl, m.ln_eps, s_z);
+  b.hidden(m.act0, TensorId::kQActRq0, TensorId::kQActLut0, kQpAct0Eps, s_act, c.act0, m.rms_eps, &s_a);
+  b.linear(m.act1, TensorId::kQActRq1, s_a, s_ea);
+  b.hidden(m.pred0, TensorId::kQPredRq0, TensorId::kQPredLut0, kQpPred0Eps, s_z, c.pred0, m.rms_eps, &s_a, m.latent,
+           s_ea / s_z);
+  b.hidden(m.pred1, TensorId::kQPredRq1, TensorId::kQPredLut1, kQpPred1Eps, s_a, c.pred1, m.rms_eps, &s_a);
+  b.linear(m.pred2, TensorId::kQPredRq2, s_a, s_vp);
+  b.layer_norm(m.pln_g, m.pln_b, m.latent, TensorId::kPredLnScale, kQpPredLnEps, s_vp, m.ln_eps, s_z);
+  b.set_multiplier(kQpResidualMultiplier, kQpResidualShift, s_z / s_vp);
+  const auto zf = static_cast<float>(s_z);
+  std::uint32_t bits;
+  std::memcpy(&bits, &zf, sizeof bits);
+  b.qp[kQpLatentScaleBits] = static_cast<std::int32_t>(bits);
+
+  const std::size_t size = model_file_size(ModelKind::kJepaInt8, fm.dims, metadata_json.size());
+  file->assign(size + 16, 0);
+  std::size_t written = 0;
+  const Error e = write_model_raw(ModelKind::kJepaInt8, fm.dims, fm.rms_eps, fm.ln_eps, fill_from, &b, file->data(),
+                                  file->size(), &written, metadata_json.empty() ? nullptr : metadata_json.data(),
+                                  metadata_json.size());
+  if (e != Error::kOk) {
+    *error = error_name(e);
+    return false;
+  }
+  file->resize(written);
+  rep.latent_scale = s_z;
+  rep.saturated_multipliers = b.saturated;
+  *report = rep;
+  return true;
+}
+
+bool measure_agreement(const ModelView& float_model, const ModelView& int8_model, const ModelView& policy_view,
+                       const sim::DemoSet& demos, int candidates, std::uint64_t seed, AgreementReport* report,
+                       std::string* error) {
+  // Pools on the heap: host tool, paper-size capacities.
+  using Caps = Capacity<32, 64, 16, 128, 512, 1024>;
+  auto fm = std::make_unique<JepaModel<Caps>>();
+  auto qm = std::make_unique<JepaInt8Model<Caps>>();
+  auto fpool = std::make_unique<CandidatePool<Caps, float>>();
+  auto qpool = std::make_unique<CandidatePool<Caps, std::int8_t>>();
+  Error e = fm->bind(float_model);
+  if (e == Error::kOk) e = qm->bind(int8_model);
+  policy::FlowPolicy pol;
+  if (e == Error::kOk) e = pol.bind(policy_view);
+  if (e != Error::kOk) {
+    *error = error_name(e);
+    return false;
+  }
+  const int o_dim = fm->obs_dim(), a_dim = fm->action_dim(), dim = fm->latent_dim(), h = pol.chunk_length();
+  if (demos.obs_dim != o_dim || candidates > Caps::kMaxCandidates || h > Caps::kMaxChunk || h < 2) {
+    *error = "demonstrations, candidates or chunk length do not fit";
+    return false;
+  }
+  const double s_z = qm->latent_scale();
+  AgreementReport r;
+  Pcg32 rng(seed);
+  std::vector<float> chunks(static_cast<std::size_t>(candidates) * h * a_dim);
+  double enc_err = 0, dream_err = 0;
+  std::size_t enc_n = 0, dream_n = 0;
+  auto rel_err = [&](const float* zf, const std::int8_t* zq) {
+    double num = 0, den = 0;
+    for (int i = 0; i < dim; ++i) {
+      const double d = zq[i] * s_z - zf[i];
+      num += d * d;
+      den += static_cast<double>(zf[i]) * zf[i];
+    }
+    return std::sqrt(num / std::max(den, 1e-30));
+  };
+  float zf[Caps::kMaxLatent];
+  std::int8_t zq[Caps::kMaxLatent];
+  for (const sim::DemoEpisode& ep : demos.episodes) {
+    for (std::uint64_t c = 0; c + static_cast<std::uint64_t>(h) <= ep.length; c += static_cast<std::uint64_t>(h)) {
+      const float* o_c = demos.observations.data() + (ep.start + c) * o_dim;
+      pol.sample(o_c, candidates, rng, chunks.data());
+      fpool->reset(1, 0);
+      qpool->reset(1, 0);
+      fm->encode(o_c, fpool->phase(0));
+      qm->encode(o_c, qpool->phase(0));
+      for (int n = 0; n < candidates; ++n) {
+        if (n > 0) {
+          std::memcpy(fpool->phase(0) + n * Caps::kMaxLatent, fpool->phase(0), sizeof(float) * dim);
+          std::memcpy(qpool->phase(0) + n * Caps::kMaxLatent, qpool->phase(0), static_cast<std::size_t>(dim));
+        }
+        for (int k = 0; k < h; ++k) {
+          std::memcpy(fpool->action(n, k), chunks.data() + (n * h + k) * a_dim, sizeof(float) * a_dim);
+          std::memcpy(qpool->action(n, k), chunks.data() + (n * h + k) * a_dim, sizeof(float) * a_dim);
+        }
+      }
+      fpool->columns_built = qpool->columns_built = 1;
+      advance_rollout(*fpool, *fm, candidates, h, h, h);
+      advance_rollout(*qpool, *qm, candidates, h, h, h);
+      for (int k = 1; k < h; ++k)
+        for (int n = 0; n < candidates; ++n) {
+          dream_err += rel_err(fpool->latent(n, k), qpool->latent(n, k));
+          ++dream_n;
+        }
+      for (int k = 1; k < h; ++k) {
+        const float* o = demos.observations.data() + (ep.start + c + static_cast<std::uint64_t>(k)) * o_dim;
+        fm->encode(o, zf);
+        qm->encode(o, zq);
+        enc_err += rel_err(zf, zq);
+        ++enc_n;
+        const MatchResult mf = match_latent(zf, fpool->phase(k), Caps::kMaxLatent, candidates, dim, Selection::kNearestL2, rng);
+        const MatchResult mq = match_latent(zq, qpool->phase(k), Caps::kMaxLatent, candidates, dim, Selection::kNearestL2, rng);
+        double best = 1e300, second = 1e300;
+        for (int n = 0; n < candidates; ++n) {
+          const double d = std::sqrt(kernels::squared_distance(zf, fpool->latent(n, k), dim));
+          if (d < best) {
+            second = best;
+            best = d;
+          } else if (d < second) {
+            second = d;
+          }
+        }
+        ++r.ticks;
+        r.agreeing += mf.chosen == mq.chosen;
+        if (second - best > s_z) {
+          ++r.clear_ticks;
+          r.clear_agreeing += mf.chosen == mq.chosen;
+        }
+      }
+    }
+  }
+  r.encode_rel_error = enc_n > 0 ? enc_err / static_cast<double>(enc_n) : 0.0;
+  r.dream_rel_error = dream_n > 0 ? dream_err / static_cast<double>(dream_n) : 0.0;
+  *report = r;
+  return true;
+}
+
+}  // namespace quant
+}  // namespace dc

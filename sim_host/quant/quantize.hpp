@@ -1,0 +1,50 @@
+// Post-training quantization of a float JEPA world model (kind 1) into the int8 model
+// (kind 4, docs/quantization.md), calibrated on demonstrations. Host only: the
+// calibration and the choice of steps use double; the file it writes is integer.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "dreamchunk/model_format.hpp"
+#include "demos/demo_file.hpp"
+
+namespace dc {
+namespace quant {
+
+struct QuantizeOptions {
+  int rollout_length = 30;   // calibration dreams follow the demonstrated actions this far
+  int rollout_stride = 15;   // a calibration dream starts every this many steps
+};
+
+struct QuantizeReport {
+  std::size_t encode_samples = 0;
+  std::size_t predict_samples = 0;
+  double latent_scale = 0.0;   // the one latent step s_z
+  int saturated_multipliers = 0;  // ratios outside the representable shift range
+};
+
+// float model view (kind 1) + demonstrations -> int8 model file bytes (kind 4).
+bool quantize_jepa(const ModelView& float_model, const sim::DemoSet& calib, const QuantizeOptions& opt,
+                   const std::string& metadata_json, std::vector<std::uint8_t>* file, QuantizeReport* report,
+                   std::string* error);
+
+// Agreement of the int8 model with the float one on demonstrations: latents, dreams and
+// the matcher's choice. Every `chunk` steps of an episode the flow policy samples N
+// chunks for the demonstrated observation; both models build their pools and, at phases
+// 1 .. chunk - 1, match the demonstrated observations of those steps (d = 1, s = H).
+struct AgreementReport {
+  std::size_t ticks = 0;         // matched ticks
+  std::size_t agreeing = 0;      // float and int8 chose the same candidate
+  std::size_t clear_ticks = 0;   // ticks whose float best-vs-second margin > 1 latent step
+  std::size_t clear_agreeing = 0;
+  double encode_rel_error = 0.0;  // ||z_q s_z - z|| / ||z|| over observations (mean)
+  double dream_rel_error = 0.0;   // same over all dreams of the pools (mean)
+};
+bool measure_agreement(const ModelView& float_model, const ModelView& int8_model, const ModelView& policy,
+                       const sim::DemoSet& demos, int candidates, std::uint64_t seed, AgreementReport* report,
+                       std::string* error);
+
+}  // namespace quant
+}  // namespace dc
