@@ -1,0 +1,379 @@
+// The int8 world model: the fixed-point routines against exact arithmetic, every int8
+// kernel against a plain double reference, the optimised linear() against
+// linear_reference() bit for bit, the loader's named errors for kind 4, and the
+// cross-target golden hash of dreams and selections (host, qemu-aarch64, Cortex-M7).
+#include <doctest/doctest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+
+#include "dreamchunk/crc32.hpp"
+#include "dreamchunk/execution_cycle.hpp"
+#include "dreamchunk/jepa_model.hpp"
+#include "dreamchunk/quant/fixed_point.hpp"
+#include "dreamchunk/quant/int8_kernels.hpp"
+#include "dreamchunk/quant/jepa_int8_model.hpp"
+#include "test_caps.hpp"
+#include "test_int8_model.hpp"
+#include "test_models.hpp"
+
+using namespace dc;
+using test::TestCaps;
+
+namespace {
+
+alignas(16) std::uint8_t g_file[64 * 1024];
+ModelView g_view;
+JepaInt8Model<TestCaps> g_model;
+ExecutionCycle<TestCaps, JepaInt8Model<TestCaps>> g_cycle;
+
+std::int32_t random_i32(Pcg32& rng, std::int32_t lo, std::int32_t hi) {
+  return lo + static_cast<std::int32_t>(rng.bounded(static_cast<std::uint32_t>(hi - lo + 1)));
+}
+
+void put_i32(std::uint8_t* p, std::int32_t v) { std::memcpy(p, &v, 4); }
+void reseal(std::uint8_t* p, std::size_t size) {
+  const std::uint32_t c = crc32(p, size - 4);
+  std::memcpy(p + size - 4, &c, 4);
+}
+std::size_t make_model() {
+  return test::make_int8_seeded_model(test::small_jepa_dims(), 77, g_file, sizeof g_file);
+}
+// Byte offset of a tensor in the file (its table entry's offset field).
+std::size_t offset_of(TensorId id, std::size_t n) {
+  ModelView v;
+  REQUIRE(parse_model(ByteSpan{g_file, n}, &v) == Error::kOk);
+  for (int i = 0; i < v.tensor_count; ++i)
+    if (v.specs[i].id == id) return static_cast<std::size_t>(v.bytes[i] - g_file);
+  return 0;
+}
+Error parse(std::size_t n) {
+  ModelView v;
+  return parse_model(ByteSpan{g_file, n}, &v);
+}
+
+}  // namespace
+
+TEST_CASE("fixed point: rounding divide by a power of two rounds ties away from zero") {
+  CHECK(q::rounding_divide_by_pot(5, 1) == 3);
+  CHECK(q::rounding_divide_by_pot(-5, 1) == -3);
+  CHECK(q::rounding_divide_by_pot(3, 1) == 2);
+  CHECK(q::rounding_divide_by_pot(-3, 1) == -2);
+  CHECK(q::rounding_divide_by_pot(6, 2) == 2);
+  CHECK(q::rounding_divide_by_pot(-6, 2) == -2);
+  CHECK(q::rounding_divide_by_pot(5, 2) == 1);
+  CHECK(q::rounding_divide_by_pot(-5, 2) == -1);
+  CHECK(q::rounding_divide_by_pot(INT32_MIN, 31) == -1);
+  CHECK(q::saturating_rounding_doubling_high_mul(1 << 30, 1 << 30) == (1 << 29));
+  CHECK(q::saturating_rounding_doubling_high_mul(INT32_MIN, INT32_MIN) == INT32_MAX);
+}
+
+TEST_CASE("fixed point: the requantization routine is within one step of exact") {
+  Pcg32 rng(1);
+  for (int t = 0; t < 20000; ++t) {
+    const std::int32_t x = random_i32(rng, -(1 << 24), 1 << 24);
+    const std::int32_t m = q::kMinMultiplier + static_cast<std::int32_t>(rng.next() >> 2);
+    const int shift = random_i32(rng, -24, 4);
+    const double exact = static_cast<double>(x) * (m / 2147483648.0) * std::ldexp(1.0, shift);
+    const std::int32_t r = q::multiply_by_quantized_multiplier(x, m, shift);
+    if (std::fabs(exact) < 2e9) REQUIRE(std::fabs(r - exact) <= 1.0);
+  }
+}
+
+TEST_CASE("fixed point: float -> Q16.16 from the bits equals round-half-away") {
+  Pcg32 rng(2);
+  for (int t = 0; t < 20000; ++t) {
+    const float x = (static_cast<float>(random_i32(rng, -(1 << 23), 1 << 23)) / 256.0f) *
+                    (t % 3 == 0 ? 1.0f / 1024.0f : 1.0f);
+    const double want = std::round(static_cast<double>(x) * 65536.0);  // std::round: ties away
+    REQUIRE(q::float_to_fixed(x, 16) == static_cast<std::int32_t>(want));
+  }
+  CHECK(q::float_to_fixed(1e30f, 16) == INT32_MAX);
+  CHECK(q::float_to_fixed(-1e30f, 16) == -INT32_MAX);
+  CHECK(q::float_to_fixed(NAN, 16) == 0);
+  CHECK(q::float_to_fixed(0.5f / 65536.0f, 16) == 1);
+  CHECK(q::float_to_fixed(-0.5f / 65536.0f, 16) == -1);
+}
+
+TEST_CASE("fixed point: integer sqrt and reciprocal sqrt") {
+  Pcg32 rng(3);
+  for (int t = 0; t < 5000; ++t) {
+    const std::uint64_t v = ((static_cast<std::uint64_t>(rng.next()) << 28) ^ rng.next()) >> (t % 40);
+    const std::uint64_t r = q::isqrt_u64(v);
+    REQUIRE(r * r <= v);
+    REQUIRE((r + 1) * (r + 1) > v);
+    const auto iv = static_cast<std::int64_t>(v == 0 ? 1 : v);
+    const q::QuantizedMultiplier m = q::reciprocal_sqrt(iv);
+    REQUIRE(q::valid_multiplier(m.multiplier, m.shift + 11));
+    const double got = m.multiplier / 2147483648.0 * std::ldexp(1.0, m.shift);
+    REQUIRE(std::fabs(got * std::sqrt(static_cast<double>(iv)) - 1.0) < 1e-8);
+  }
+  CHECK(q::reciprocal_sqrt(1).shift == 1);  // 1/sqrt(1) = (2^30 / 2^31) 2^1
+}
+
+TEST_CASE("int8 linear: the build's twin equals the reference; the reference is within a step of double") {
+  std::printf("int8 linear twin on this build: %s\n", q::linear_variant());
+  Pcg32 rng(4);
+  static std::int8_t w[96 * 80];
+  static std::int16_t x[7 * 96], y[7 * 96], y_ref[7 * 96];
+  static std::int32_t b[96], rq[2 * 96];
+  const int shapes[][3] = {{1, 1, 1}, {5, 3, 2}, {33, 17, 7}, {96, 80, 7}, {64, 64, 3}, {16, 13, 1}, {40, 6, 5}};
+  for (const auto& s : shapes) {
+    const int out = s[0], in = s[1], n = s[2];
+    for (int t = 0; t < 4; ++t) {
+      const bool wide = t % 2 == 1;  // int16 inputs (observation / action layers)
+      for (int i = 0; i < out * in; ++i) w[i] = static_cast<std::int8_t>(random_i32(rng, -127, 127));
+      for (int i = 0; i < n * 96; ++i) x[i] = static_cast<std::int16_t>(wide ? random_i32(rng, -32767, 32767) : random_i32(rng, -127, 127));
+      for (int o = 0; o < out; ++o) {
+        b[o] = random_i32(rng, -100000, 100000);
+        rq[2 * o] = q::kMinMultiplier + static_cast<std::int32_t>(rng.next() >> 2);
+        rq[2 * o + 1] = random_i32(rng, wide ? -18 : -10, 0);
+      }
+      q::linear(w, b, rq, out, in, x, 96, n, y, 96, -32767, 32767);
+      q::linear_reference(w, b, rq, out, in, x, 96, n, y_ref, 96, -32767, 32767);
+      for (int r = 0; r < n; ++r)
+        for (int o = 0; o < out; ++o) {
+          REQUIRE(y[r * 96 + o] == y_ref[r * 96 + o]);
+          double acc = b[o];
+          for (int i = 0; i < in; ++i) acc += static_cast<double>(w[o * in + i]) * x[r * 96 + i];
+          double want = acc * (rq[2 * o] / 2147483648.0) * std::ldexp(1.0, rq[2 * o + 1]);
+          want = want > 32767 ? 32767 : (want < -32767 ? -32767 : want);
+          REQUIRE(std::fabs(y_ref[r * 96 + o] - want) <= 1.0);
+        }
+    }
+  }
+}
+
+TEST_CASE("SiLU table: interpolation between entries, rounded and clamped to int8") {
+  static std::int16_t lut[q::kSiluLutSize];
+  // Entries hold 128 x the int8 output: y = t / 512.
+  for (int j = 0; j < q::kSiluLutSize; ++j) lut[j] = static_cast<std::int16_t>((256 * j - 32768) / 4);
+  Pcg32 rng(5);
+  for (int t = 0; t < 5000; ++t) {
+    const std::int32_t v = random_i32(rng, -32768, 32767);
+    const double want = std::fmin(127.0, std::fmax(-127.0, std::round(v / 512.0)));
+    REQUIRE(std::fabs(q::silu_lut(v, lut) - want) <= 1.0);
+  }
+  CHECK(q::silu_lut(0, lut) == 0);
+  CHECK(q::silu_lut(1024, lut) == 2);
+  CHECK(q::silu_lut(-32768, lut) == -64);
+  CHECK(q::silu_lut(256, lut) == 1);   // 0.5 rounds away from zero
+  CHECK(q::silu_lut(-256, lut) == -1);
+}
+
+TEST_CASE("RMSNorm and LayerNorm in fixed point against double") {
+  static std::int16_t lut[q::kSiluLutSize];
+  for (int j = 0; j < q::kSiluLutSize; ++j) lut[j] = static_cast<std::int16_t>((256 * j - 32768) / 2);  // y = t / 256
+  Pcg32 rng(6);
+  const int dim = 48, n = 3;
+  static std::int16_t x[n * 64], x0[n * 64], g[64];
+  static std::int32_t beta[64];
+  static std::int8_t y[n * 64];
+  for (int t = 0; t < 50; ++t) {
+    const std::int32_t amp = random_i32(rng, 20, 30000);
+    for (int i = 0; i < n * 64; ++i) x0[i] = x[i] = static_cast<std::int16_t>(random_i32(rng, -amp, amp));
+    for (int i = 0; i < 64; ++i) {
+      g[i] = static_cast<std::int16_t>(random_i32(rng, -32767, 32767));
+      beta[i] = random_i32(rng, -20, 20);
+    }
+    q::NormParams p;
+    p.eps = random_i32(rng, 0, 10);
+    p.gamma_multiplier = q::kMinMultiplier + static_cast<std::int32_t>(rng.next() >> 2);
+    // Output steps as a quantized model has them: a normalised unit x the largest gamma
+    // is a few thousand int16 steps before the SiLU table, a few dozen int8 steps at the
+    // LayerNorm's output.
+    q::NormParams pl = p;
+    p.gamma_shift = -12;
+    pl.gamma_shift = -20;
+    const double gscale = p.gamma_multiplier / 2147483648.0 * std::ldexp(1.0, p.gamma_shift) * 2048.0;
+    const double gscale_ln = gscale * std::ldexp(1.0, -8);
+    q::rms_norm_silu(x, 64, n, dim, g, p, lut);
+    q::layer_norm(x0, 64, n, dim, g, beta, pl, y, 64);
+    for (int r = 0; r < n; ++r) {
+      double ss = 0, mean = 0;
+      for (int i = 0; i < dim; ++i) {
+        ss += static_cast<double>(x0[r * 64 + i]) * x0[r * 64 + i];
+        mean += x0[r * 64 + i];
+      }
+      mean /= dim;
+      double var = 0;
+      for (int i = 0; i < dim; ++i) var += (x0[r * 64 + i] - mean) * (x0[r * 64 + i] - mean);
+      var /= dim;
+      const double inv_rms = 1.0 / std::sqrt(ss / dim + p.eps);
+      const double inv_std = 1.0 / std::sqrt(var + p.eps / (static_cast<double>(dim) * dim));  // LayerNorm eps is x dim^2
+      for (int i = 0; i < dim; ++i) {
+        const double tr = x0[r * 64 + i] * inv_rms * g[i] * gscale / 256.0;
+        REQUIRE(std::fabs(x[r * 64 + i] - std::fmin(127.0, std::fmax(-127.0, tr))) <= 1.5);
+        const double ln = (x0[r * 64 + i] - mean) * inv_std * g[i] * gscale_ln + beta[i];
+        REQUIRE(std::fabs(y[r * 64 + i] - std::fmin(127.0, std::fmax(-127.0, ln))) <= 1.5);
+      }
+    }
+  }
+}
+
+TEST_CASE("int8 distance and dot are exact") {
+  Pcg32 rng(7);
+  static std::int8_t a[300], b[300];
+  for (int i = 0; i < 300; ++i) {
+    a[i] = static_cast<std::int8_t>(random_i32(rng, -127, 127));
+    b[i] = static_cast<std::int8_t>(random_i32(rng, -127, 127));
+  }
+  std::int64_t sq = 0, d = 0;
+  for (int i = 0; i < 300; ++i) {
+    sq += (a[i] - b[i]) * (a[i] - b[i]);
+    d += a[i] * b[i];
+  }
+  CHECK(q::squared_distance(a, b, 300) == sq);
+  CHECK(q::dot(a, b, 300) == d);
+}
+
+TEST_CASE("int8 model file: parses, binds, and refuses the float model types") {
+  const std::size_t n = make_model();
+  REQUIRE(n > 0);
+  CHECK(n == model_file_size(ModelKind::kJepaInt8, test::small_jepa_dims()));
+  ModelView v;
+  REQUIRE(parse_model(ByteSpan{g_file, n}, &v) == Error::kOk);
+  CHECK(v.kind == ModelKind::kJepaInt8);
+  CHECK(v.tensor_count == 42);
+  CHECK(v.tensor(TensorId::kEncW0) == nullptr);  // int8: no float view
+  CHECK(v.tensor_i8(TensorId::kEncW0) != nullptr);
+  CHECK(v.tensor_i16(TensorId::kEncW0) == nullptr);
+  CHECK(g_model.bind(v) == Error::kOk);
+  static JepaModel<TestCaps> float_model;
+  CHECK(float_model.bind(v) == Error::kWrongModelKind);
+  using Tiny = Capacity<2, 4, 4, 16, 8, 96>;  // latent capacity 8 < 16
+  static JepaInt8Model<Tiny> tiny;
+  CHECK(tiny.bind(v) == Error::kOverCapacity);
+  static std::uint8_t fbuf[64 * 1024];
+  const std::size_t fn = test::make_seeded_model(ModelKind::kJepa, test::small_jepa_dims(), 1, fbuf, sizeof fbuf);
+  ModelView fv;
+  REQUIRE(parse_model(ByteSpan{fbuf, fn}, &fv) == Error::kOk);
+  CHECK(g_model.bind(fv) == Error::kWrongModelKind);
+  CHECK(write_model(ModelKind::kJepaInt8, test::small_jepa_dims(), 1e-6f, 1e-5f, test::fill_seeded, nullptr, fbuf,
+                    sizeof fbuf, nullptr) == Error::kWrongModelKind);
+}
+
+TEST_CASE("int8 model file: one named error per bad quantization value") {
+  std::size_t n = make_model();
+  const std::size_t rq = offset_of(TensorId::kQPredRq1, n), qp = offset_of(TensorId::kQParams, n),
+                    lut = offset_of(TensorId::kQProjLut0, n);
+  REQUIRE(rq > 0);
+  put_i32(g_file + rq + 8 * 3, (1 << 30) - 1);  // channel 3's multiplier below 2^30
+  reseal(g_file, n);
+  CHECK(parse(n) == Error::kBadRequantMultiplier);
+  n = make_model();
+  put_i32(g_file + rq + 8 * 5 + 4, 31);  // shift past 30
+  reseal(g_file, n);
+  CHECK(parse(n) == Error::kBadRequantShift);
+  n = make_model();
+  put_i32(g_file + rq + 8 * 5 + 4, -32);
+  reseal(g_file, n);
+  CHECK(parse(n) == Error::kBadRequantShift);
+  n = make_model();
+  put_i32(g_file + qp + 4 * kQpResidualMultiplier, 0);
+  reseal(g_file, n);
+  CHECK(parse(n) == Error::kBadRequantMultiplier);
+  n = make_model();
+  put_i32(g_file + qp + 4 * kQpPredLnGammaShift, 99);
+  reseal(g_file, n);
+  CHECK(parse(n) == Error::kBadRequantShift);
+  n = make_model();
+  put_i32(g_file + qp + 4 * kQpAct0Eps, -1);
+  reseal(g_file, n);
+  CHECK(parse(n) == Error::kBadQuantParams);
+  n = make_model();
+  put_i32(g_file + qp + 4 * kQpLatentScaleBits, 0x7FC00000);  // NaN latent step
+  reseal(g_file, n);
+  CHECK(parse(n) == Error::kBadQuantParams);
+  n = make_model();
+  const std::int16_t too_big = 127 * 128 + 1;
+  std::memcpy(g_file + lut + 2 * 100, &too_big, 2);
+  reseal(g_file, n);
+  CHECK(parse(n) == Error::kBadLut);
+  n = make_model();
+  // The table entry of the first weight claims f32: a dtype other than the layout's.
+  const std::size_t entry = kModelHeaderSize + kTensorEntrySize * 1;
+  g_file[entry + 2] = static_cast<std::uint8_t>(DType::kF32);
+  reseal(g_file, n);
+  CHECK(parse(n) == Error::kBadLayerTable);
+  // Observation sizes past 512 would overflow the int32 accumulator of the int16 layer.
+  ModelDims d = test::small_jepa_dims();
+  d[kDimObs] = 600;
+  CHECK(model_file_size(ModelKind::kJepaInt8, d) == 0);
+  n = make_model();
+  const std::uint32_t big = 600;
+  std::memcpy(g_file + 32 + 4 * kDimObs, &big, 4);
+  reseal(g_file, n);
+  CHECK(parse(n) == Error::kBadDimensions);
+}
+
+// The golden run: a seeded int8 model, integer-derived inputs and an integer plant, the
+// execution cycle for 8 replanning cycles. The hash covers every encoded latent, every
+// dream of every pool and every selection; all presets must reproduce it.
+TEST_CASE("golden: int8 dreams and selections hash the same on every target") {
+  constexpr std::uint32_t kGoldenHash = 0xbecb8f80u;
+  constexpr int kN = 6, kH = 8, kS = 6, kObs = 12, kAct = 3;
+  const std::size_t n = make_model();
+  REQUIRE(parse_model(ByteSpan{g_file, n}, &g_view) == Error::kOk);
+  REQUIRE(g_model.bind(g_view) == Error::kOk);
+  CycleConfig c;
+  c.candidates = kN;
+  c.chunk_length = kH;
+  c.execution_horizon = kS;
+  c.inference_delay = 1;
+  REQUIRE(g_cycle.configure(c, &g_model) == Error::kOk);
+  Pcg32 rng(2026);
+  std::int32_t state[kObs];  // plant state in steps of 1/1024
+  for (std::int32_t& s : state) s = random_i32(rng, -1024, 1024);
+  static float chunks[kN * kH * kAct];
+  float obs[kObs];
+  std::uint32_t h = test::kFnvBasis;
+  int matched = 0, exact = 0, distinct = 0;
+  for (int t = 0; t < 8 * kS; ++t) {
+    for (int i = 0; i < kObs; ++i) obs[i] = static_cast<float>(state[i]) / 1024.0f;
+    g_cycle.begin_tick(obs);
+    h = test::fnv1a(h, g_cycle.observation_latent(), static_cast<std::size_t>(g_model.latent_dim()));
+    if (g_cycle.request_pending()) {
+      for (float& a : chunks) a = static_cast<float>(random_i32(rng, -1536, 1536)) / 1024.0f;
+      REQUIRE(g_cycle.submit(g_cycle.request().cycle, chunks, kN * kH * kAct) == Error::kOk);
+    }
+    const TickTelemetry& tel = g_cycle.end_tick();
+    if (tel.action_valid) {
+      ++matched;
+      // The cycle's choice is the exact integer argmin over the current phase.
+      const auto& pool = g_cycle.front();
+      std::int32_t best = INT32_MAX;
+      int best_n = 0;
+      for (int j = 0; j < kN; ++j) {
+        const std::int32_t d = q::squared_distance(g_cycle.observation_latent(), pool.latent(j, tel.pool_index),
+                                                   g_model.latent_dim());
+        if (d < best) {
+          best = d;
+          best_n = j;
+        }
+      }
+      exact += tel.chosen == best_n;
+      distinct += pool.latent(0, tel.pool_index)[0] != pool.latent(kN - 1, tel.pool_index)[0];
+    }
+    const std::int16_t chosen = tel.chosen;
+    h = test::fnv1a(h, &chosen, sizeof chosen);
+    if (tel.swapped) {
+      const auto& pool = g_cycle.front();
+      for (int k = 0; k < kH; ++k) h = test::fnv1a(h, pool.phase(k), sizeof(std::int8_t) * kN * TestCaps::kMaxLatent);
+    }
+    // Integer plant: decay plus the executed action (read back as Q10) through a mix.
+    const float* a = g_cycle.action();
+    for (int i = 0; i < kObs; ++i) {
+      std::int32_t u = 0;
+      for (int j = 0; a != nullptr && j < kAct; ++j) u += ((i + 2 * j) % 5 - 2) * q::float_to_fixed(a[j], 10);
+      state[i] = state[i] * 7 / 8 + u / 4 + ((t + i) % 7) * 16 - 48;
+    }
+  }
+  std::printf("golden int8 hash: 0x%08x (%d matched ticks, %d with distinct dreams)\n", static_cast<unsigned>(h), matched,
+              distinct);
+  CHECK(matched == 8 * kS - 1);
+  CHECK(exact == matched);
+  CHECK(distinct > matched / 2);  // the dreams really differ: the hash is not of a constant
+  CHECK(h == kGoldenHash);
+}
