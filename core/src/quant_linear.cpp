@@ -1,16 +1,174 @@
-// The optimised twins of q::linear_reference(), chosen at compile time; each must give
-// the reference's bits (tests/core/test_quant_kernels.cpp).
+// The optimised twins of q::linear_reference(), chosen at compile time by what the
+// target always has: Cortex-M7 DSP (SMLAD, two 16-bit MACs per instruction), aarch64
+// NEON (widening 16-bit multiply-accumulate), x86-64 SSE2 (PMADDWD). Each gives the
+// reference's bits: integer sums are exact and associative, and the requantization is
+// the same routine (tests/core/test_quant.cpp compares them on every preset).
+// NEON's int8 dot product (SDOT) does not apply: the activations are int16.
 #include "dreamchunk/quant/fixed_point.hpp"
 #include "dreamchunk/quant/int8_kernels.hpp"
 
+#if defined(__ARM_FEATURE_SIMD32) && !defined(__aarch64__)
+#include <arm_acle.h>
+#define DC_Q_LINEAR_M7 1
+#elif defined(__aarch64__) && defined(__ARM_NEON)
+#include <arm_neon.h>
+#define DC_Q_LINEAR_NEON 1
+#elif defined(__SSE2__)
+#include <emmintrin.h>
+#define DC_Q_LINEAR_SSE2 1
+#endif
+
 namespace dc {
 namespace q {
+namespace {
 
-const char* linear_variant() { return "reference"; }
+inline std::int16_t requantize(std::int32_t acc, const std::int32_t* rq, std::int32_t lo, std::int32_t hi) {
+  return static_cast<std::int16_t>(clamp_i32(multiply_by_quantized_multiplier(acc, rq[0], rq[1]), lo, hi));
+}
+
+#if DC_Q_LINEAR_M7
+// One input row, re-ordered per group of four as (x0, x2, x1, x3): SXTB16 of a weight
+// word gives (w0, w2), of the word rotated by 8 (w1, w3), so each pairs with one word
+// of the row. The row is packed once and used by every output.
+constexpr int kMaxIn = 1024;
+std::int16_t g_row[kMaxIn];
+
+// Rotate right by 8: GCC compiles it to the ROR the SXTB16 can take as an operand.
+inline std::uint32_t ror8(std::uint32_t v) { return (v >> 8) | (v << 24); }
+
+inline std::uint32_t load_u32(const void* p) {
+  std::uint32_t v;
+  __builtin_memcpy(&v, p, 4);  // one LDR: Cortex-M7 handles unaligned word loads
+  return v;
+}
+
+void linear_m7(const std::int8_t* W, const std::int32_t* bias, const std::int32_t* requant, int out, int in,
+               const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy, std::int32_t lo, std::int32_t hi) {
+  const int groups = in / 4, tail = groups * 4;
+  for (int r = 0; r < n; ++r) {
+    const std::int16_t* x = X + static_cast<long>(r) * ldx;
+    std::int16_t* y = Y + static_cast<long>(r) * ldy;
+    for (int g = 0; g < groups; ++g) {
+      g_row[4 * g] = x[4 * g];
+      g_row[4 * g + 1] = x[4 * g + 2];
+      g_row[4 * g + 2] = x[4 * g + 1];
+      g_row[4 * g + 3] = x[4 * g + 3];
+    }
+    const auto* xr = reinterpret_cast<const std::uint32_t*>(g_row);
+    int o = 0;
+    for (; o + 1 < out; o += 2) {  // two outputs share each activation load
+      const std::int8_t* w0 = W + static_cast<long>(o) * in;
+      const std::int8_t* w1 = w0 + in;
+      std::int32_t a0 = bias[o], a1 = bias[o + 1];
+      for (int g = 0; g < groups; ++g) {
+        const std::uint32_t x02 = xr[2 * g], x13 = xr[2 * g + 1];
+        const std::uint32_t u0 = load_u32(w0 + 4 * g), u1 = load_u32(w1 + 4 * g);
+        a0 = __smlad(__sxtb16(u0), x02, a0);
+        a0 = __smlad(__sxtb16(ror8(u0)), x13, a0);
+        a1 = __smlad(__sxtb16(u1), x02, a1);
+        a1 = __smlad(__sxtb16(ror8(u1)), x13, a1);
+      }
+      for (int i = tail; i < in; ++i) {
+        a0 += w0[i] * x[i];
+        a1 += w1[i] * x[i];
+      }
+      y[o] = requantize(a0, requant + 2 * o, lo, hi);
+      y[o + 1] = requantize(a1, requant + 2 * o + 2, lo, hi);
+    }
+    for (; o < out; ++o) {
+      const std::int8_t* w0 = W + static_cast<long>(o) * in;
+      std::int32_t a0 = bias[o];
+      for (int g = 0; g < groups; ++g) {
+        const std::uint32_t u0 = load_u32(w0 + 4 * g);
+        a0 = __smlad(__sxtb16(u0), xr[2 * g], a0);
+        a0 = __smlad(__sxtb16(ror8(u0)), xr[2 * g + 1], a0);
+      }
+      for (int i = tail; i < in; ++i) a0 += w0[i] * x[i];
+      y[o] = requantize(a0, requant + 2 * o, lo, hi);
+    }
+  }
+}
+#endif
+
+#if DC_Q_LINEAR_NEON
+void linear_neon(const std::int8_t* W, const std::int32_t* bias, const std::int32_t* requant, int out, int in,
+                 const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy, std::int32_t lo, std::int32_t hi) {
+  const int tail = in / 8 * 8;
+  for (int r = 0; r < n; ++r) {
+    const std::int16_t* x = X + static_cast<long>(r) * ldx;
+    std::int16_t* y = Y + static_cast<long>(r) * ldy;
+    for (int o = 0; o < out; ++o) {
+      const std::int8_t* w = W + static_cast<long>(o) * in;
+      int32x4_t acc = vdupq_n_s32(0);
+      for (int i = 0; i < tail; i += 8) {
+        const int16x8_t wv = vmovl_s8(vld1_s8(w + i));
+        const int16x8_t xv = vld1q_s16(x + i);
+        acc = vmlal_s16(acc, vget_low_s16(wv), vget_low_s16(xv));
+        acc = vmlal_high_s16(acc, wv, xv);
+      }
+      std::int32_t a = bias[o] + vaddvq_s32(acc);
+      for (int i = tail; i < in; ++i) a += w[i] * x[i];
+      y[o] = requantize(a, requant + 2 * o, lo, hi);
+    }
+  }
+}
+#endif
+
+#if DC_Q_LINEAR_SSE2
+void linear_sse2(const std::int8_t* W, const std::int32_t* bias, const std::int32_t* requant, int out, int in,
+                 const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy, std::int32_t lo, std::int32_t hi) {
+  const int tail = in / 8 * 8;
+  for (int r = 0; r < n; ++r) {
+    const std::int16_t* x = X + static_cast<long>(r) * ldx;
+    std::int16_t* y = Y + static_cast<long>(r) * ldy;
+    for (int o = 0; o < out; ++o) {
+      const std::int8_t* w = W + static_cast<long>(o) * in;
+      __m128i acc = _mm_setzero_si128();
+      for (int i = 0; i < tail; i += 8) {
+        const __m128i w8 = _mm_loadl_epi64(reinterpret_cast<const __m128i*>(w + i));
+        const __m128i w16 = _mm_srai_epi16(_mm_unpacklo_epi8(w8, w8), 8);  // sign-extend int8 -> int16
+        const __m128i xv = _mm_loadu_si128(reinterpret_cast<const __m128i*>(x + i));
+        acc = _mm_add_epi32(acc, _mm_madd_epi16(w16, xv));
+      }
+      acc = _mm_add_epi32(acc, _mm_shuffle_epi32(acc, 0x4E));
+      acc = _mm_add_epi32(acc, _mm_shuffle_epi32(acc, 0xB1));
+      std::int32_t a = bias[o] + _mm_cvtsi128_si32(acc);
+      for (int i = tail; i < in; ++i) a += w[i] * x[i];
+      y[o] = requantize(a, requant + 2 * o, lo, hi);
+    }
+  }
+}
+#endif
+
+}  // namespace
+
+const char* linear_variant() {
+#if DC_Q_LINEAR_M7
+  return "m7-smlad";
+#elif DC_Q_LINEAR_NEON
+  return "neon";
+#elif DC_Q_LINEAR_SSE2
+  return "sse2";
+#else
+  return "reference";
+#endif
+}
 
 void linear(const std::int8_t* W, const std::int32_t* bias, const std::int32_t* requant, int out,
             int in, const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy, std::int32_t lo,
             std::int32_t hi) {
+#if DC_Q_LINEAR_M7
+  if (in <= kMaxIn) {
+    linear_m7(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
+    return;
+  }
+#elif DC_Q_LINEAR_NEON
+  linear_neon(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
+  return;
+#elif DC_Q_LINEAR_SSE2
+  linear_sse2(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
+  return;
+#endif
   linear_reference(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
 }
 

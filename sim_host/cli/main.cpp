@@ -354,12 +354,15 @@ int main(int argc, char** argv) {
   std::string qz_in, qz_calib, qz_out, qz_heldout;
   std::string qz_policy = std::string(DC_SHIPPED_MODELS_DIR) + "/so101_pick_insert/policy.dcm";
   int qz_candidates = 10;
+  dc::quant::QuantizeOptions qz_opt;
   qz->add_option("--in", qz_in, "Float JEPA model file (kind 1)")->required();
   qz->add_option("--calib", qz_calib, "Calibration demonstrations (dreamchunk collect)")->required();
   qz->add_option("--out", qz_out, "int8 model file to write (kind 4)")->required();
   qz->add_option("--heldout", qz_heldout, "Held-out demonstrations: measure float vs int8 selection agreement");
   qz->add_option("--policy", qz_policy, "Flow policy that samples the candidates of the agreement check")
       ->capture_default_str();
+  qz->add_option("--latent-headroom", qz_opt.latent_headroom, "Latent step = headroom x max |z| / 127")
+      ->capture_default_str()->check(CLI::Range(0.05, 4.0));
   qz->add_option("--candidates", qz_candidates, "N of the agreement check")->capture_default_str()->check(CLI::Range(1, 32));
   qz->callback([&]() {
     auto fail = [](const std::string& what) {
@@ -374,7 +377,7 @@ int main(int argc, char** argv) {
     nlohmann::json meta = {{"quantized_from", qz_in}, {"calibration", qz_calib}, {"calibration_steps", calib.observations.size() / static_cast<std::size_t>(std::max(1, calib.obs_dim))}};
     std::vector<std::uint8_t> bytes;
     dc::quant::QuantizeReport rep;
-    if (!dc::quant::quantize_jepa(fm.view, calib, dc::quant::QuantizeOptions{}, meta.dump(), &bytes, &rep, &error)) fail(error);
+    if (!dc::quant::quantize_jepa(fm.view, calib, qz_opt, meta.dump(), &bytes, &rep, &error)) fail(error);
     FILE* f = std::fopen(qz_out.c_str(), "wb");
     if (f == nullptr || std::fwrite(bytes.data(), 1, bytes.size(), f) != bytes.size() || std::fclose(f) != 0) fail("cannot write " + qz_out);
     if (!dc::train::load_model_file(qz_out, &qm, &error)) fail(qz_out + " does not load back: " + error);
@@ -388,11 +391,11 @@ int main(int argc, char** argv) {
       dc::quant::AgreementReport ar;
       if (!dc::quant::measure_agreement(fm.view, qm.view, pm.view, held, qz_candidates, 1, &ar, &error)) fail(error);
       std::printf("held-out agreement (N = %d): %zu of %zu ticks choose the same candidate (%.2f %%); "
-                  "clear-margin ticks %zu of %zu (%.2f %%); latent relative error: encode %.4f, dreams %.4f\n",
+                  "clear-margin ticks %zu of %zu (%.2f %%); latent relative error: encode %.4f, dreams %.4f (1 step %.4f, %d steps %.4f)\n",
                   qz_candidates, ar.agreeing, ar.ticks, 100.0 * static_cast<double>(ar.agreeing) / static_cast<double>(std::max<std::size_t>(ar.ticks, 1)),
                   ar.clear_agreeing, ar.clear_ticks,
                   100.0 * static_cast<double>(ar.clear_agreeing) / static_cast<double>(std::max<std::size_t>(ar.clear_ticks, 1)),
-                  ar.encode_rel_error, ar.dream_rel_error);
+                  ar.encode_rel_error, ar.dream_rel_error, ar.dream_rel_error_first, ar.chunk - 1, ar.dream_rel_error_last);
     }
   });
 

@@ -313,7 +313,7 @@ bool quantize_jepa(const ModelView& fm, const sim::DemoSet& calib, const Quantiz
   const double s_obs = step_of(c.obs, 32767, 1.25), s_act = step_of(c.act, 32767, 1.25);
   const double s_e = step_of(c.embed, 127, 1.0), s_ea = step_of(c.action_embed, 127, 1.0);
   const double s_vl = step_of(c.latent_in, 32767, 1.25), s_vp = step_of(c.pred_ln_in, 32767, 1.25);
-  const double s_z = step_of(c.z, 127, 1.0);
+  const double s_z = step_of(c.z, 127, opt.latent_headroom);
   const double q16 = std::ldexp(1.0, -kQInputFracBits);
   b.set_multiplier(kQpObsMultiplier, kQpObsShift, q16 / s_obs);
   b.set_multiplier(kQpActMultiplier, kQpActShift, q16 / s_act);
@@ -379,8 +379,8 @@ bool measure_agreement(const ModelView& float_model, const ModelView& int8_model
   AgreementReport r;
   Pcg32 rng(seed);
   std::vector<float> chunks(static_cast<std::size_t>(candidates) * h * a_dim);
-  double enc_err = 0, dream_err = 0;
-  std::size_t enc_n = 0, dream_n = 0;
+  double enc_err = 0, dream_err = 0, first_err = 0, last_err = 0;
+  std::size_t enc_n = 0, dream_n = 0, pools = 0;
   auto rel_err = [&](const float* zf, const std::int8_t* zq) {
     double num = 0, den = 0;
     for (int i = 0; i < dim; ++i) {
@@ -415,9 +415,13 @@ bool measure_agreement(const ModelView& float_model, const ModelView& int8_model
       advance_rollout(*qpool, *qm, candidates, h, h, h);
       for (int k = 1; k < h; ++k)
         for (int n = 0; n < candidates; ++n) {
-          dream_err += rel_err(fpool->latent(n, k), qpool->latent(n, k));
+          const double err = rel_err(fpool->latent(n, k), qpool->latent(n, k));
+          dream_err += err;
           ++dream_n;
+          if (k == 1) first_err += err;
+          if (k == h - 1) last_err += err;
         }
+      ++pools;
       for (int k = 1; k < h; ++k) {
         const float* o = demos.observations.data() + (ep.start + c + static_cast<std::uint64_t>(k)) * o_dim;
         fm->encode(o, zf);
@@ -447,6 +451,10 @@ bool measure_agreement(const ModelView& float_model, const ModelView& int8_model
   }
   r.encode_rel_error = enc_n > 0 ? enc_err / static_cast<double>(enc_n) : 0.0;
   r.dream_rel_error = dream_n > 0 ? dream_err / static_cast<double>(dream_n) : 0.0;
+  const double per_phase = static_cast<double>(std::max<std::size_t>(pools, 1) * static_cast<std::size_t>(candidates));
+  r.dream_rel_error_first = first_err / per_phase;
+  r.dream_rel_error_last = last_err / per_phase;
+  r.chunk = h;
   *report = r;
   return true;
 }

@@ -16,6 +16,9 @@ namespace quant {
 struct QuantizeOptions {
   int rollout_length = 30;   // calibration dreams follow the demonstrated actions this far
   int rollout_stride = 15;   // a calibration dream starts every this many steps
+  // Latent step = headroom x (largest |z| seen) / 127; below 1 clips the rare outliers
+  // of the LayerNorm output in exchange for a finer step (docs/quantization.md).
+  double latent_headroom = 1.0;
 };
 
 struct QuantizeReport {
@@ -41,6 +44,9 @@ struct AgreementReport {
   std::size_t clear_agreeing = 0;
   double encode_rel_error = 0.0;  // ||z_q s_z - z|| / ||z|| over observations (mean)
   double dream_rel_error = 0.0;   // same over all dreams of the pools (mean)
+  int chunk = 0;
+  double dream_rel_error_first = 0.0;  // dreams one step ahead (phase 1)
+  double dream_rel_error_last = 0.0;   // dreams chunk - 1 steps ahead
 };
 bool measure_agreement(const ModelView& float_model, const ModelView& int8_model, const ModelView& policy,
                        const sim::DemoSet& demos, int candidates, std::uint64_t seed, AgreementReport* report,
