@@ -20,6 +20,20 @@ target_compile_options(so101_footprint PRIVATE -fno-exceptions -fno-rtti)
 add_test(NAME so101_footprint COMMAND so101_footprint)
 set_tests_properties(so101_footprint PROPERTIES TIMEOUT 300 PASS_REGULAR_EXPRESSION "ticks acted")
 
+# The int8 DREAM-Chunk tick on the Cortex-M7 (scripts/m7_tick.sh): built when a
+# quantized model and a recording (dreamchunk quantize / m7-record) are given.
+set(DC_M7_TICK_MODEL "" CACHE FILEPATH "int8 world model linked into the m7_tick image")
+set(DC_M7_TICK_RECORDING "" CACHE FILEPATH "recording (dreamchunk m7-record) linked into the m7_tick image")
+if(DC_BARE_METAL AND DC_M7_TICK_MODEL AND DC_M7_TICK_RECORDING)
+  configure_file(m7_tick/blobs.S.in ${CMAKE_CURRENT_BINARY_DIR}/m7_tick_blobs.S @ONLY)
+  set_source_files_properties(${CMAKE_CURRENT_BINARY_DIR}/m7_tick_blobs.S PROPERTIES
+    OBJECT_DEPENDS "${DC_M7_TICK_MODEL};${DC_M7_TICK_RECORDING}")
+  dc_add_image(NAME m7_tick SOURCES m7_tick/m7_tick.cpp ${CMAKE_CURRENT_BINARY_DIR}/m7_tick_blobs.S
+               LIBS dc_core dc_firmware)
+  target_compile_options(m7_tick PRIVATE $<$<COMPILE_LANGUAGE:CXX>:-fno-exceptions -fno-rtti>)
+  dc_print_size(m7_tick)
+endif()
+
 # SO-101 firmware for Linux boards over the real serial driver (firmware/so101_linux).
 if(CMAKE_SYSTEM_NAME STREQUAL "Linux")
   add_subdirectory(so101_linux)

@@ -31,9 +31,8 @@ inline std::int16_t requantize(std::int32_t acc, const std::int32_t* rq, std::in
 // word gives (w0, w2), of the word rotated by 8 (w1, w3), so each pairs with one word
 // of the row. The row is packed once and used by every output.
 constexpr int kMaxIn = 1024;
-std::int16_t g_row[kMaxIn];
+alignas(8) std::int16_t g_row[kMaxIn];  // LDRD needs a word-aligned address
 
-// Rotate right by 8: GCC compiles it to the ROR the SXTB16 can take as an operand.
 inline std::uint32_t ror8(std::uint32_t v) { return (v >> 8) | (v << 24); }
 
 inline std::uint32_t load_u32(const void* p) {
@@ -60,13 +59,34 @@ void linear_m7(const std::int8_t* W, const std::int32_t* bias, const std::int32_
       const std::int8_t* w0 = W + static_cast<long>(o) * in;
       const std::int8_t* w1 = w0 + in;
       std::int32_t a0 = bias[o], a1 = bias[o + 1];
-      for (int g = 0; g < groups; ++g) {
-        const std::uint32_t x02 = xr[2 * g], x13 = xr[2 * g + 1];
-        const std::uint32_t u0 = load_u32(w0 + 4 * g), u1 = load_u32(w1 + 4 * g);
-        a0 = __smlad(__sxtb16(u0), x02, a0);
-        a0 = __smlad(__sxtb16(ror8(u0)), x13, a0);
-        a1 = __smlad(__sxtb16(u1), x02, a1);
-        a1 = __smlad(__sxtb16(ror8(u1)), x13, a1);
+      if (groups > 0) {
+        // Per group of four inputs: LDRD of the packed row, two weight words, four
+        // SXTB16 (the rotate is the instruction's own operand) and four SMLAD: 8 MACs
+        // in 13 instructions with the loop. GCC does not fold the rotate by itself.
+        const std::uint32_t* xp = xr;
+        const std::int8_t* p0 = w0;
+        const std::int8_t* p1 = w1;
+        std::uint32_t x02, x13, u0, u1, t;
+        int count = groups;
+        __asm__ volatile(
+            "1:\n"
+            "ldrd %[x02], %[x13], [%[xp]], #8\n"
+            "ldr %[u0], [%[p0]], #4\n"
+            "ldr %[u1], [%[p1]], #4\n"
+            "sxtb16 %[t], %[u0]\n"
+            "smlad %[a0], %[t], %[x02], %[a0]\n"
+            "sxtb16 %[t], %[u0], ror #8\n"
+            "smlad %[a0], %[t], %[x13], %[a0]\n"
+            "sxtb16 %[t], %[u1]\n"
+            "smlad %[a1], %[t], %[x02], %[a1]\n"
+            "sxtb16 %[t], %[u1], ror #8\n"
+            "smlad %[a1], %[t], %[x13], %[a1]\n"
+            "subs %[count], %[count], #1\n"
+            "bne 1b\n"
+            : [a0] "+r"(a0), [a1] "+r"(a1), [xp] "+r"(xp), [p0] "+r"(p0), [p1] "+r"(p1), [count] "+r"(count),
+              [x02] "=&r"(x02), [x13] "=&r"(x13), [u0] "=&r"(u0), [u1] "=&r"(u1), [t] "=&r"(t)
+            :
+            : "cc", "memory");
       }
       for (int i = tail; i < in; ++i) {
         a0 += w0[i] * x[i];

@@ -3,6 +3,7 @@
 //   dreamchunk sim --task T --policy P ... run episodes, report success (--json)
 //   dreamchunk collect --task T ...        record expert demonstrations
 //   dreamchunk quantize --in F --calib D --out Q   int8 world model (docs/quantization.md)
+//   dreamchunk m7-record --int8 Q --demos D --out R  recording for the Cortex-M7 tick image
 #include <algorithm>
 #include <atomic>
 #include <chrono>
@@ -22,6 +23,7 @@
 #include "run/episode.hpp"
 #include "run/demo.hpp"
 #include "train/export.hpp"
+#include "quant/m7_record.hpp"
 #include "quant/quantize.hpp"
 #include "run/eval.hpp"
 #include "run/plots.hpp"
@@ -397,6 +399,32 @@ int main(int argc, char** argv) {
                   100.0 * static_cast<double>(ar.clear_agreeing) / static_cast<double>(std::max<std::size_t>(ar.clear_ticks, 1)),
                   ar.encode_rel_error, ar.dream_rel_error, ar.dream_rel_error_first, ar.chunk - 1, ar.dream_rel_error_last);
     }
+  });
+
+  // m7-record
+  CLI::App* m7 = app.add_subcommand("m7-record", "Record observations and policy chunks for the Cortex-M7 tick image (scripts/m7_tick.sh)");
+  std::string m7_int8, m7_demos, m7_out;
+  std::string m7_policy = std::string(DC_SHIPPED_MODELS_DIR) + "/so101_pick_insert/policy.dcm";
+  dc::quant::RecordOptions m7_opt;
+  m7->add_option("--int8", m7_int8, "int8 world model (dreamchunk quantize)")->required();
+  m7->add_option("--demos", m7_demos, "Demonstrations whose observations are replayed")->required();
+  m7->add_option("--out", m7_out, "Recording to write")->required();
+  m7->add_option("--policy", m7_policy, "Flow policy that samples each cycle's chunks")->capture_default_str();
+  m7->add_option("--ticks", m7_opt.ticks, "Control ticks")->capture_default_str()->check(CLI::PositiveNumber);
+  m7->add_option("--candidates", m7_opt.candidates, "N")->capture_default_str()->check(CLI::Range(1, 32));
+  m7->callback([&]() {
+    dc::train::LoadedModel qm, pm;
+    DemoSet demos;
+    std::string error;
+    std::uint32_t hash = 0;
+    if (!dc::train::load_model_file(m7_int8, &qm, &error) || !dc::train::load_model_file(m7_policy, &pm, &error) ||
+        !read_demos(m7_demos, &demos, &error) ||
+        !dc::quant::write_tick_recording(qm.view, pm.view, demos, m7_opt, m7_out, &hash, &error)) {
+      std::fprintf(stderr, "dreamchunk m7-record: %s\n", error.c_str());
+      throw CLI::RuntimeError(1);
+    }
+    std::printf("%s: %d ticks, N = %d, host replay hash 0x%08x\n", m7_out.c_str(), m7_opt.ticks, m7_opt.candidates,
+                static_cast<unsigned>(hash));
   });
 
   // demo (the README's first command)

@@ -10,6 +10,7 @@
 
 #include "dreamchunk/crc32.hpp"
 #include "dreamchunk/execution_cycle.hpp"
+#include "dreamchunk/fnv1a.hpp"
 #include "dreamchunk/jepa_model.hpp"
 #include "dreamchunk/quant/fixed_point.hpp"
 #include "dreamchunk/quant/int8_kernels.hpp"
@@ -328,12 +329,12 @@ TEST_CASE("golden: int8 dreams and selections hash the same on every target") {
   for (std::int32_t& s : state) s = random_i32(rng, -1024, 1024);
   static float chunks[kN * kH * kAct];
   float obs[kObs];
-  std::uint32_t h = test::kFnvBasis;
+  std::uint32_t h = kFnvBasis;
   int matched = 0, exact = 0, distinct = 0;
   for (int t = 0; t < 8 * kS; ++t) {
     for (int i = 0; i < kObs; ++i) obs[i] = static_cast<float>(state[i]) / 1024.0f;
     g_cycle.begin_tick(obs);
-    h = test::fnv1a(h, g_cycle.observation_latent(), static_cast<std::size_t>(g_model.latent_dim()));
+    h = fnv1a(h, g_cycle.observation_latent(), static_cast<std::size_t>(g_model.latent_dim()));
     if (g_cycle.request_pending()) {
       for (float& a : chunks) a = static_cast<float>(random_i32(rng, -1536, 1536)) / 1024.0f;
       REQUIRE(g_cycle.submit(g_cycle.request().cycle, chunks, kN * kH * kAct) == Error::kOk);
@@ -357,10 +358,10 @@ TEST_CASE("golden: int8 dreams and selections hash the same on every target") {
       distinct += pool.latent(0, tel.pool_index)[0] != pool.latent(kN - 1, tel.pool_index)[0];
     }
     const std::int16_t chosen = tel.chosen;
-    h = test::fnv1a(h, &chosen, sizeof chosen);
+    h = fnv1a(h, &chosen, sizeof chosen);
     if (tel.swapped) {
       const auto& pool = g_cycle.front();
-      for (int k = 0; k < kH; ++k) h = test::fnv1a(h, pool.phase(k), sizeof(std::int8_t) * kN * TestCaps::kMaxLatent);
+      for (int k = 0; k < kH; ++k) h = fnv1a(h, pool.phase(k), sizeof(std::int8_t) * kN * TestCaps::kMaxLatent);
     }
     // Integer plant: decay plus the executed action (read back as Q10) through a mix.
     const float* a = g_cycle.action();

@@ -115,13 +115,5 @@ inline std::size_t make_int8_seeded_model(const ModelDims& dims, std::uint64_t s
   return e == Error::kOk ? written : 0;
 }
 
-// FNV-1a, 32 bit: the golden hash of dreams and selections.
-inline std::uint32_t fnv1a(std::uint32_t h, const void* data, std::size_t n) {
-  const auto* p = static_cast<const std::uint8_t*>(data);
-  for (std::size_t i = 0; i < n; ++i) h = (h ^ p[i]) * 16777619u;
-  return h;
-}
-constexpr std::uint32_t kFnvBasis = 2166136261u;
-
 }  // namespace test
 }  // namespace dc

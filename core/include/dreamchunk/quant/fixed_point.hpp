@@ -37,20 +37,24 @@ inline std::int32_t saturating_rounding_doubling_high_mul(std::int32_t a, std::i
   return static_cast<std::int32_t>((ab + nudge) / (std::int64_t{1} << 31));
 }
 
-// round(x / 2^exponent), ties away from zero; 0 <= exponent <= 31.
+// round(x / 2^exponent), ties away from zero; 0 <= exponent <= 31. 32-bit operations
+// only (a Cortex-M7 has no 64-bit shifts).
 inline std::int32_t rounding_divide_by_pot(std::int32_t x, int exponent) {
-  const std::int64_t mask = (std::int64_t{1} << exponent) - 1;
-  const std::int64_t remainder = static_cast<std::int64_t>(x) & mask;
-  const std::int64_t threshold = (mask >> 1) + (x < 0 ? 1 : 0);
-  return static_cast<std::int32_t>((static_cast<std::int64_t>(x) >> exponent) + (remainder > threshold ? 1 : 0));
+  const auto mask = static_cast<std::int32_t>((std::uint32_t{1} << exponent) - 1u);
+  const std::int32_t remainder = x & mask;
+  const std::int32_t threshold = (mask >> 1) + (x < 0 ? 1 : 0);
+  return (x >> exponent) + (remainder > threshold ? 1 : 0);
 }
 
-// x * M * 2^(shift - 31), rounded as above: THE requantization routine.
+// x * M * 2^(shift - 31), rounded as above: THE requantization routine. A positive
+// shift multiplies x by 2^shift first, saturating at the int32 range.
 inline std::int32_t multiply_by_quantized_multiplier(std::int32_t x, std::int32_t m, int shift) {
-  const int left = shift > 0 ? shift : 0;
-  const int right = shift > 0 ? 0 : -shift;
-  const std::int32_t xs = saturate_i32(static_cast<std::int64_t>(x) * (std::int64_t{1} << left));
-  return rounding_divide_by_pot(saturating_rounding_doubling_high_mul(xs, m), right);
+  if (shift > 0) {
+    const std::int32_t limit = INT32_MAX >> shift;
+    x = x > limit ? INT32_MAX : (x < -limit - 1 ? INT32_MIN : static_cast<std::int32_t>(static_cast<std::uint32_t>(x) << shift));
+    return saturating_rounding_doubling_high_mul(x, m);
+  }
+  return rounding_divide_by_pot(saturating_rounding_doubling_high_mul(x, m), -shift);
 }
 
 inline bool valid_multiplier(std::int32_t m, std::int32_t shift) {
