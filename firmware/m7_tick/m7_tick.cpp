@@ -16,6 +16,9 @@
 #include "dreamchunk/quant/jepa_int8_model.hpp"
 
 extern "C" const std::uint8_t dc_m7_model[], dc_m7_model_end[], dc_m7_recording[], dc_m7_recording_end[];
+// Linker script symbols (boards/mps2_an500/mps2_an500.ld) and the heap's break.
+extern "C" std::uint8_t __stack_limit[], __stack_top[], end[];
+extern "C" void* _sbrk(int);
 
 namespace {
 
@@ -50,7 +53,21 @@ long layer_macs(const dc::ModelView& v, dc::TensorId id) {
 
 }  // namespace
 
+// Paints the unused stack below the current frame, so that the high-water mark can be
+// read after the run.
+__attribute__((noinline)) void paint_stack() {
+  std::uint8_t* sp;
+  __asm__ volatile("mov %0, sp" : "=r"(sp));
+  for (std::uint8_t* p = __stack_limit; p < sp - 64; ++p) *p = 0xA5;
+}
+std::size_t stack_used() {
+  const std::uint8_t* p = __stack_limit;
+  while (p < __stack_top && *p == 0xA5) ++p;
+  return static_cast<std::size_t>(__stack_top - p);
+}
+
 int main() {
+  paint_stack();
   dc::ModelView view;
   const auto model_size = static_cast<std::size_t>(dc_m7_model_end - dc_m7_model);
   dc::Error e = dc::parse_model(dc::ByteSpan{dc_m7_model, model_size}, &view);
@@ -126,6 +143,8 @@ int main() {
                 pred1.out, pred1.in, c.candidates, static_cast<unsigned long>(lin), static_cast<double>(lin) / static_cast<double>(macs),
                 static_cast<unsigned long>(norm), static_cast<double>(norm) / (pred1.out * c.candidates));
   }
+  std::printf("stack high-water mark: %lu B; heap in use (newlib stdio): %lu B\n", static_cast<unsigned long>(stack_used()),
+              static_cast<unsigned long>(static_cast<std::uint8_t*>(_sbrk(0)) - end));
   const bool match = hash == rec.expected_hash;
   std::printf("replay hash 0x%08lx, host 0x%08lx: %s\n", static_cast<unsigned long>(hash),
               static_cast<unsigned long>(rec.expected_hash), match ? "hash match" : "HASH MISMATCH");
