@@ -277,6 +277,7 @@ int main(int argc, char** argv) {
   ev->add_option("--seed", ec.seed, "Seed; same seed, same result")->capture_default_str();
   ev->add_option("--jobs", ec.jobs, "Worker threads (results do not depend on it)")->capture_default_str()->check(CLI::PositiveNumber);
   ev->add_flag("--json", ev_json, "Print one JSON object");
+  ev->add_flag("--int8", ec.int8, "Run the int8 world model given by --wm-file (dreamchunk quantize)");
   ev->callback([&]() {
     if (!known_task(ev_task)) throw CLI::ValidationError("--task", "unknown task " + ev_task);
     if (!parse_eval_method(ev_method, &ec.method)) throw CLI::ValidationError("--method", "naive | dreamchunk | random-switch");
@@ -301,7 +302,7 @@ int main(int argc, char** argv) {
     out["sigma"] = ec.stochasticity.sigma;
     out["backlash_deg"] = ec.stochasticity.backlash_deg;
     out["perturbation"] = ec.stochasticity.perturbation;
-    out["wm"] = ev_wm;
+    out["wm"] = ec.int8 ? ev_wm + "-int8" : ev_wm;
     out["episodes"] = r.episodes;
     out["seed"] = ec.seed;
     out["successes"] = r.successes;

@@ -15,6 +15,7 @@
 #include "dreamchunk/execution_cycle.hpp"
 #include "dreamchunk/jepa_model.hpp"
 #include "dreamchunk/latent_matcher.hpp"
+#include "dreamchunk/quant/jepa_int8_model.hpp"
 #include "dreamchunk/rssm_model.hpp"
 #include "policy/flow_policy.hpp"
 #include "train/export.hpp"
@@ -197,8 +198,9 @@ bool run_all(const std::string& task_name, const EvalConfig& cfg, const ModelVie
   // One match over the N dreams of a phase, alone: the matcher's share of end_tick.
   {
     const int n = cycle_config.candidates, dim = latent_dim;
-    std::vector<float> z(static_cast<std::size_t>(dim), 0.5f), col(static_cast<std::size_t>(n * dim));
-    for (std::size_t i = 0; i < col.size(); ++i) col[i] = static_cast<float>(i % 17) * 0.1f;
+    using Latent = typename ModelLatent<Model>::type;  // the int8 model matches int8 latents
+    std::vector<Latent> z(static_cast<std::size_t>(dim), static_cast<Latent>(1)), col(static_cast<std::size_t>(n * dim));
+    for (std::size_t i = 0; i < col.size(); ++i) col[i] = static_cast<Latent>(i % 17);
     Pcg32 rng(1);
     const int reps = 2000;
     volatile int sink = 0;  // keeps the loop
@@ -261,7 +263,11 @@ bool run_eval(const std::string& task_name, const EvalConfig& cfg, EvalResult* r
   const ModelDims& wd = wm.view.dims;
   const int latent = wm.view.kind == ModelKind::kRssm ? static_cast<int>(wd[kDimDeter] + wd[kDimStochCats] * wd[kDimStochClasses])
                                                       : static_cast<int>(wd[kDimLatent]);
-  if (wm.view.kind == ModelKind::kJepa)
+  if (cfg.int8 != (wm.view.kind == ModelKind::kJepaInt8))
+    *error = cfg.wm_file + (cfg.int8 ? ": --int8 needs an int8 world model (dreamchunk quantize)" : ": an int8 world model needs --int8");
+  else if (wm.view.kind == ModelKind::kJepaInt8)
+    ok = run_all<JepaInt8Model<EvalCaps>>(task_name, cfg, wm.view, pol.view, c, latent, &totals, &match_us, error);
+  else if (wm.view.kind == ModelKind::kJepa)
     ok = run_all<JepaModel<EvalCaps>>(task_name, cfg, wm.view, pol.view, c, latent, &totals, &match_us, error);
   else if (wm.view.kind == ModelKind::kRssm)
     ok = run_all<RssmModel<EvalCaps>>(task_name, cfg, wm.view, pol.view, c, latent, &totals, &match_us, error);

@@ -226,7 +226,7 @@ class ExecutionCycle {
         chosen = m.chosen;
         telemetry_.nearest_distance = m.nearest_distance * distance_unit();
         telemetry_.chosen_distance = m.chosen_distance * distance_unit();
-        counters_.coverage_sum += m.nearest_distance;
+        counters_.coverage_sum += telemetry_.nearest_distance;
         ++counters_.coverage_ticks;
       }
       // A non-finite observation cannot be matched: keep the last choice (open loop).
