@@ -270,6 +270,13 @@ Error validate_int8_jepa(const ModelView& v) {
                            kQpLatentLnEps, kQpPredLnEps};
   for (int s : eps_slots)
     if (qp[s] < 0) return Error::kBadQuantParams;
+  const std::int32_t act_bits = qp[kQpActivationBits];
+  if (act_bits != 8 && act_bits != 16) return Error::kBadQuantParams;
+  // int16 activations into int8 weights: in x 127 x 32767 must fit the int32 accumulator.
+  if (act_bits == 16) {
+    const ModelDims& d = v.dims;
+    if (d[kDimHidden] > 516 || d[kDimPredHidden] > 516 || d[kDimActionHidden] > 516) return Error::kBadDimensions;
+  }
   const auto scale_bits = static_cast<std::uint32_t>(qp[kQpLatentScaleBits]);
   const std::uint32_t exponent = (scale_bits >> 23) & 0xFFu;
   if ((scale_bits >> 31) != 0 || exponent == 0 || exponent == 0xFF) return Error::kBadQuantParams;
@@ -287,11 +294,13 @@ Error validate_int8_jepa(const ModelView& v) {
       }
     }
     if (is_lut) {
-      // Entries are SiLU outputs in int8 steps x 128: |entry| <= 127 x 128.
+      // int8 activations: entries are SiLU outputs in int8 steps x 128, |entry| <= 127 x 128;
+      // int16 activations: int16 steps, |entry| <= 32767.
+      const std::int32_t limit = act_bits == 8 ? 127 * 128 : 32767;
       std::int16_t e;
       for (std::uint32_t j = 0; j < s.rows; ++j) {
         std::memcpy(&e, v.bytes[i] + 2 * j, 2);
-        if (e > 127 * 128 || e < -127 * 128) return Error::kBadLut;
+        if (e > limit || e < -limit) return Error::kBadLut;
       }
     }
   }

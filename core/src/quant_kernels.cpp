@@ -32,11 +32,11 @@ void linear_reference(const std::int8_t* W, const std::int32_t* bias, const std:
   }
 }
 
-std::int32_t silu_lut(std::int32_t t, const std::int16_t* lut) {
+std::int32_t silu_lut(std::int32_t t, const std::int16_t* lut, std::int32_t frac_bits, std::int32_t out_max) {
   const std::int32_t u = clamp_i32(t, -32768, 32767) + 32768;
   const std::int32_t i = u >> 8, f = u & 255;
   const std::int32_t v = lut[i] * 256 + (lut[i + 1] - lut[i]) * f;
-  return clamp_i32(rounding_divide_by_pot(v, 15), -127, 127);
+  return clamp_i32(rounding_divide_by_pot(v, 8 + frac_bits), -out_max, out_max);
 }
 
 void rms_norm_silu(std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
@@ -49,7 +49,7 @@ void rms_norm_silu(std::int16_t* X, int ldx, int n, int dim, const std::int16_t*
     for (int i = 0; i < dim; ++i) {
       const std::int32_t nq = normalise(x[i], inv);
       const std::int32_t t = multiply_by_quantized_multiplier(nq * gamma[i], p.gamma_multiplier, p.gamma_shift);
-      x[i] = static_cast<std::int16_t>(silu_lut(t, lut));
+      x[i] = static_cast<std::int16_t>(silu_lut(t, lut, p.lut_frac_bits, p.out_max));
     }
   }
 }

@@ -366,6 +366,8 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   qz->add_option("--latent-headroom", qz_opt.latent_headroom, "Latent step = headroom x max |z| / 127")
       ->capture_default_str()->check(CLI::Range(0.05, 4.0));
+  qz->add_option("--activation-bits", qz_opt.activation_bits, "Hidden activations: 8 or 16 (the latent stays int8)")
+      ->capture_default_str()->check(CLI::IsMember({8, 16}));
   qz->add_option("--candidates", qz_candidates, "N of the agreement check")->capture_default_str()->check(CLI::Range(1, 32));
   qz->callback([&]() {
     auto fail = [](const std::string& what) {
@@ -394,8 +396,9 @@ int main(int argc, char** argv) {
       dc::quant::AgreementReport ar;
       if (!dc::quant::measure_agreement(fm.view, qm.view, pm.view, held, qz_candidates, 1, &ar, &error)) fail(error);
       std::printf("held-out agreement (N = %d): %zu of %zu ticks choose the same candidate (%.2f %%); "
-                  "clear-margin ticks %zu of %zu (%.2f %%); latent relative error: encode %.4f, dreams %.4f (1 step %.4f, %d steps %.4f)\n",
+                  "float with its latents on the int8 grid %.2f %%; clear-margin ticks %zu of %zu (%.2f %%); latent relative error: encode %.4f, dreams %.4f (1 step %.4f, %d steps %.4f)\n",
                   qz_candidates, ar.agreeing, ar.ticks, 100.0 * static_cast<double>(ar.agreeing) / static_cast<double>(std::max<std::size_t>(ar.ticks, 1)),
+                  100.0 * static_cast<double>(ar.grid_agreeing) / static_cast<double>(std::max<std::size_t>(ar.ticks, 1)),
                   ar.clear_agreeing, ar.clear_ticks,
                   100.0 * static_cast<double>(ar.clear_agreeing) / static_cast<double>(std::max<std::size_t>(ar.clear_ticks, 1)),
                   ar.encode_rel_error, ar.dream_rel_error, ar.dream_rel_error_first, ar.chunk - 1, ar.dream_rel_error_last);

@@ -194,6 +194,7 @@ struct Builder {
   std::map<TensorId, std::vector<std::uint8_t>> tensors;
   std::vector<std::int32_t> qp = std::vector<std::int32_t>(kQParamCount, 0);
   int saturated = 0;
+  int activation_bits = 8;
 
   void set_multiplier(int slot_m, int slot_shift, double r) {
     const auto ms = quantize_multiplier(r, &saturated);
@@ -240,7 +241,9 @@ struct Builder {
 
   void hidden(const FLayer& l, TensorId rq_id, TensorId lut_id, int eps_slot, double s_in, const HiddenStats& st,
               double rms_eps, double* s_a_out, int split = -1, double column_ratio = 1.0) {
-    const double s_h = step_of(st.h, 32767, 1.25), s_t = step_of(st.t, 32767, 1.1), s_a = step_of(st.a, 127, 1.0);
+    const bool wide = activation_bits == 16;
+    const double s_h = step_of(st.h, 32767, 1.25), s_t = step_of(st.t, 32767, 1.1),
+                 s_a = step_of(st.a, wide ? 32767 : 127, 1.0);
     linear(l, rq_id, s_in, s_h, split, column_ratio);
     const double s_g = gamma(l.g, l.out, static_cast<TensorId>(static_cast<int>(l.id) + 2));
     qp[static_cast<std::size_t>(eps_slot)] = round_i32(rms_eps / (s_h * s_h));
@@ -248,8 +251,9 @@ struct Builder {
     std::vector<std::int16_t> lut(q::kSiluLutSize);
     for (int j = 0; j < q::kSiluLutSize; ++j) {
       const double t = (256.0 * j - 32768.0) * s_t;
+      const long limit = wide ? 32767 : 127 * 128;
       lut[static_cast<std::size_t>(j)] =
-          static_cast<std::int16_t>(std::clamp<long>(std::lround(128.0 * silu(t) / s_a), -127 * 128, 127 * 128));
+          static_cast<std::int16_t>(std::clamp<long>(std::lround((wide ? 1.0 : 128.0) * silu(t) / s_a), -limit, limit));
     }
     tensors[lut_id] = bytes_of(lut);
     *s_a_out = s_a;
@@ -310,6 +314,12 @@ bool quantize_jepa(const ModelView& fm, const sim::DemoSet& calib, const Quantiz
   }
 
   Builder b;
+  if (opt.activation_bits != 8 && opt.activation_bits != 16) {
+    *error = "activation bits must be 8 or 16";
+    return false;
+  }
+  b.activation_bits = opt.activation_bits;
+  b.qp[kQpActivationBits] = opt.activation_bits;
   const double s_obs = step_of(c.obs, 32767, 1.25), s_act = step_of(c.act, 32767, 1.25);
   const double s_e = step_of(c.embed, 127, 1.0), s_ea = step_of(c.action_embed, 127, 1.0);
   const double s_vl = step_of(c.latent_in, 32767, 1.25), s_vp = step_of(c.pred_ln_in, 32767, 1.25);
@@ -353,6 +363,13 @@ bool quantize_jepa(const ModelView& fm, const sim::DemoSet& calib, const Quantiz
   return true;
 }
 
+namespace {
+void round_to_grid(float* z, int dim, double step) {
+  for (int i = 0; i < dim; ++i)
+    z[i] = static_cast<float>(std::clamp(std::round(z[i] / step), -127.0, 127.0) * step);
+}
+}  // namespace
+
 bool measure_agreement(const ModelView& float_model, const ModelView& int8_model, const ModelView& policy_view,
                        const sim::DemoSet& demos, int candidates, std::uint64_t seed, AgreementReport* report,
                        std::string* error) {
@@ -362,6 +379,7 @@ bool measure_agreement(const ModelView& float_model, const ModelView& int8_model
   auto qm = std::make_unique<JepaInt8Model<Caps>>();
   auto fpool = std::make_unique<CandidatePool<Caps, float>>();
   auto qpool = std::make_unique<CandidatePool<Caps, std::int8_t>>();
+  auto gpool = std::make_unique<CandidatePool<Caps, float>>();
   Error e = fm->bind(float_model);
   if (e == Error::kOk) e = qm->bind(int8_model);
   policy::FlowPolicy pol;
@@ -412,6 +430,15 @@ bool measure_agreement(const ModelView& float_model, const ModelView& int8_model
       }
       fpool->columns_built = qpool->columns_built = 1;
       advance_rollout(*fpool, *fm, candidates, h, h, h);
+      // The float model with its latents rounded to the int8 grid after every encode and
+      // dream step: what an int8 latent alone costs, whatever the rest of the network.
+      *gpool = *fpool;
+      for (int n = 0; n < candidates; ++n) round_to_grid(gpool->phase(0) + n * Caps::kMaxLatent, dim, s_z);
+      for (int k = 0; k + 1 < h; ++k) {
+        fm->predict(candidates, gpool->phase(k), Caps::kMaxLatent, gpool->action(0, k), Caps::kMaxChunk * Caps::kMaxAction,
+                    gpool->phase(k + 1), Caps::kMaxLatent);
+        for (int n = 0; n < candidates; ++n) round_to_grid(gpool->phase(k + 1) + n * Caps::kMaxLatent, dim, s_z);
+      }
       advance_rollout(*qpool, *qm, candidates, h, h, h);
       for (int k = 1; k < h; ++k)
         for (int n = 0; n < candidates; ++n) {
@@ -430,6 +457,11 @@ bool measure_agreement(const ModelView& float_model, const ModelView& int8_model
         ++enc_n;
         const MatchResult mf = match_latent(zf, fpool->phase(k), Caps::kMaxLatent, candidates, dim, Selection::kNearestL2, rng);
         const MatchResult mq = match_latent(zq, qpool->phase(k), Caps::kMaxLatent, candidates, dim, Selection::kNearestL2, rng);
+        float zg[Caps::kMaxLatent];
+        std::memcpy(zg, zf, sizeof(float) * dim);
+        round_to_grid(zg, dim, s_z);
+        r.grid_agreeing += mf.chosen == match_latent(zg, gpool->phase(k), Caps::kMaxLatent, candidates, dim,
+                                                     Selection::kNearestL2, rng).chosen;
         double best = 1e300, second = 1e300;
         for (int n = 0; n < candidates; ++n) {
           const double d = std::sqrt(kernels::squared_distance(zf, fpool->latent(n, k), dim));

@@ -19,6 +19,10 @@ struct QuantizeOptions {
   // Latent step = headroom x (largest |z| seen) / 127; below 1 clips the rare outliers
   // of the LayerNorm output in exchange for a finer step (docs/quantization.md).
   double latent_headroom = 1.0;
+  // Hidden activations (SiLU outputs): 8 (int8) or 16 (int16 steps into the int8
+  // weights, the "16x8" scheme). Observations and actions enter as int16, the latent
+  // is int8, in both.
+  int activation_bits = 8;
 };
 
 struct QuantizeReport {
@@ -40,6 +44,7 @@ bool quantize_jepa(const ModelView& float_model, const sim::DemoSet& calib, cons
 struct AgreementReport {
   std::size_t ticks = 0;         // matched ticks
   std::size_t agreeing = 0;      // float and int8 chose the same candidate
+  std::size_t grid_agreeing = 0;  // float and float-with-latents-on-the-int8-grid agree (the ceiling)
   std::size_t clear_ticks = 0;   // ticks whose float best-vs-second margin > 1 latent step
   std::size_t clear_agreeing = 0;
   double encode_rel_error = 0.0;  // ||z_q s_z - z|| / ||z|| over observations (mean)

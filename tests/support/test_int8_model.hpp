@@ -61,6 +61,7 @@ inline void fill_int8_seeded(void* ctx, const TensorSpec& spec, void* dst) {
     qp[kQpResidualMultiplier] = seeded_multiplier(rng);
     qp[kQpResidualShift] = 6;
     qp[kQpLatentScaleBits] = 0x3D010204;  // about 1/32
+    qp[kQpActivationBits] = 8;
     return;
   }
   if (std::strstr(name, ".rq") != nullptr) {

@@ -116,6 +116,7 @@ enum QParam : int {
   kQpPredLnEps, kQpPredLnGammaM, kQpPredLnGammaShift,
   kQpResidualMultiplier, kQpResidualShift,  // z (latent step) -> predictor LayerNorm input
   kQpLatentScaleBits,  // f32 bits of the latent step: telemetry distances only
+  kQpActivationBits,   // 8 or 16: the SiLU outputs (hidden activations); the latent is int8 always
   kQParamCount
 };
 constexpr int kQInputFracBits = 16;  // float inputs enter as Q16.16

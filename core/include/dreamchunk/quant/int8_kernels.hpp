@@ -16,6 +16,9 @@ struct NormParams {
   std::int32_t eps = 0;               // epsilon in the squared input domain (x dim^2 for LayerNorm)
   std::int32_t gamma_multiplier = 0;  // (normalised Q11 x gamma_q) -> output domain
   std::int32_t gamma_shift = 0;
+  // SiLU output: int8 (entries x 128, clamp 127) or int16 (entries as is, clamp 32767).
+  std::int32_t lut_frac_bits = 7;
+  std::int32_t out_max = 127;
 };
 
 // Y[r][o] = clamp(MBQM(bias[o] + sum_i W[o][i] X[r][i], requant[2o], requant[2o+1]), lo, hi)
@@ -31,9 +34,10 @@ void linear_reference(const std::int8_t* W, const std::int32_t* bias, const std:
 const char* linear_variant();
 
 // SiLU through a 257-entry table over the int16 input range: entry j holds
-// round(128 * silu(s_t (256 j - 32768)) / s_a); linear interpolation between entries,
-// the result rounded to int8 [-127, 127].
-std::int32_t silu_lut(std::int32_t t, const std::int16_t* lut);
+// round(2^frac_bits * silu(s_t (256 j - 32768)) / s_a); linear interpolation between
+// entries, the result rounded and clamped to [-out_max, out_max]. int8 activations use
+// frac_bits 7, out_max 127; int16 activations 0 and 32767.
+std::int32_t silu_lut(std::int32_t t, const std::int16_t* lut, std::int32_t frac_bits = 7, std::int32_t out_max = 127);
 constexpr int kSiluLutSize = 257;
 
 // In place, per row: h (int16 domain) -> RMSNorm -> x gamma -> SiLU (int8 range).

@@ -161,6 +161,9 @@ class JepaInt8Model {
     p.eps = qp_[eps_slot];
     p.gamma_multiplier = qp_[eps_slot + 1];
     p.gamma_shift = qp_[eps_slot + 2];
+    const bool wide = qp_[kQpActivationBits] == 16;
+    p.lut_frac_bits = wide ? 0 : 7;
+    p.out_max = wide ? 32767 : 127;
     return p;
   }
 

@@ -1,0 +1,68 @@
+// dreamchunk quantize on the shipped LeWM and EB-JEPA models (SO-101 pick-insert):
+// a valid, smaller kind-4 file, the same bytes every run, and its agreement with the
+// float model on held-out demonstrations. The agreement figures are printed (they are
+// the measurement, docs/quantization.md); the checks are floors that catch a broken
+// scheme, not the figures themselves.
+#include <doctest/doctest.h>
+
+#include <cstdio>
+#include <string>
+
+#include "dreamchunk/quant/jepa_int8_model.hpp"
+#include "quant/quantize.hpp"
+#include "train/export.hpp"
+
+using namespace dc;
+
+namespace {
+
+void check_model(const char* wm) {
+  const std::string models = std::string(DC_SHIPPED_MODELS_DIR) + "/so101_pick_insert/";
+  train::LoadedModel fm, pm;
+  sim::DemoSet calib, held;
+  std::string error;
+  REQUIRE(train::load_model_file(models + wm + ".dcm", &fm, &error));
+  REQUIRE(train::load_model_file(models + "policy.dcm", &pm, &error));
+  REQUIRE(sim::read_demos(std::string(DC_TEST_DATA_DIR) + "/so101_pick_insert_calib5.demos", &calib, &error));
+  REQUIRE(sim::read_demos(std::string(DC_TEST_DATA_DIR) + "/so101_pick_insert_heldout3.demos", &held, &error));
+  std::vector<std::uint8_t> a, b;
+  quant::QuantizeReport rep;
+  REQUIRE(quant::quantize_jepa(fm.view, calib, quant::QuantizeOptions{}, "{}", &a, &rep, &error));
+  REQUIRE(quant::quantize_jepa(fm.view, calib, quant::QuantizeOptions{}, "{}", &b, &rep, &error));
+  CHECK(a == b);  // deterministic
+  CHECK(rep.saturated_multipliers == 0);
+  CHECK(a.size() * 3 < fm.size);  // int8 weights: under a third of the float file
+  ModelView qv;
+  REQUIRE(parse_model(ByteSpan{a.data(), a.size()}, &qv) == Error::kOk);
+  CHECK(qv.kind == ModelKind::kJepaInt8);
+  quant::AgreementReport ar;
+  REQUIRE(quant::measure_agreement(fm.view, qv, pm.view, held, 10, 1, &ar, &error));
+  const double agree = static_cast<double>(ar.agreeing) / static_cast<double>(ar.ticks);
+  std::printf("%s int8 vs float, N = 10, %zu held-out ticks: same choice %.1f %% (float on the int8 latent grid %.1f %%; clear-margin ticks %.1f %%); "
+              "latent relative error encode %.4f, dreams 1 step %.4f, %d steps %.4f\n",
+              wm, ar.ticks, 100.0 * agree, 100.0 * static_cast<double>(ar.grid_agreeing) / static_cast<double>(ar.ticks),
+              100.0 * static_cast<double>(ar.clear_agreeing) / static_cast<double>(ar.clear_ticks),
+              ar.encode_rel_error, ar.dream_rel_error_first, ar.chunk - 1, ar.dream_rel_error_last);
+  CHECK(ar.ticks > 300);
+  CHECK(ar.encode_rel_error < 0.1);
+  CHECK(ar.dream_rel_error_first < 0.1);
+  CHECK(agree > 0.5);
+}
+
+}  // namespace
+
+TEST_CASE("quantize: LeWM") { check_model("lewm"); }
+TEST_CASE("quantize: EB-JEPA") { check_model("ebjepa"); }
+
+TEST_CASE("quantize: refuses a model that is not a float JEPA") {
+  const std::string models = std::string(DC_SHIPPED_MODELS_DIR) + "/so101_pick_insert/";
+  train::LoadedModel rm;
+  sim::DemoSet calib;
+  std::string error;
+  REQUIRE(train::load_model_file(models + "rssm.dcm", &rm, &error));
+  REQUIRE(sim::read_demos(std::string(DC_TEST_DATA_DIR) + "/so101_pick_insert_calib5.demos", &calib, &error));
+  std::vector<std::uint8_t> out;
+  quant::QuantizeReport rep;
+  CHECK_FALSE(quant::quantize_jepa(rm.view, calib, quant::QuantizeOptions{}, "{}", &out, &rep, &error));
+  CHECK(error.find("not a JEPA") != std::string::npos);
+}
