@@ -46,6 +46,13 @@ target_compile_definitions(dc_sim PUBLIC DC_MODELS_DIR="${CMAKE_CURRENT_SOURCE_D
 
 add_subdirectory(servo_emu)
 
+if(DC_BUILD_BENCH)
+  # Float vs int8 world model (the shipped LeWM, quantized in process).
+  add_executable(dc_bench_int8 bench/bench_int8.cpp)
+  target_link_libraries(dc_bench_int8 PRIVATE dc_sim benchmark::benchmark)
+  target_compile_definitions(dc_bench_int8 PRIVATE DC_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data")
+endif()
+
 add_executable(dreamchunk cli/main.cpp)
 target_link_libraries(dreamchunk PRIVATE dc_sim CLI11::CLI11 dc_servo_emu_command)
 

@@ -288,6 +288,10 @@ TEST_CASE("int8 model file: one named error per bad quantization value") {
   reseal(g_file, n);
   CHECK(parse(n) == Error::kBadQuantParams);
   n = make_model();
+  put_i32(g_file + qp + 4 * kQpActivationBits, 12);
+  reseal(g_file, n);
+  CHECK(parse(n) == Error::kBadQuantParams);
+  n = make_model();
   const std::int16_t too_big = 127 * 128 + 1;
   std::memcpy(g_file + lut + 2 * 100, &too_big, 2);
   reseal(g_file, n);

@@ -1,0 +1,24 @@
+#!/usr/bin/env bash
+# Float vs int8 world model (issue 5), figures only (never fails on speed):
+#  1. Google Benchmark, host: encode, predict and match of the shipped SO-101 LeWM at
+#     N = 1, 5, 10, 20, 30, float core vs int8 core, in one run;
+#  2. callgrind: instructions per int8 SO-101 tick (N = 10, chunk 30, d = 1) on this host,
+#     and the MACs per tick;
+#  3. the Cortex-M7 figures: scripts/m7_tick.sh.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+[ -f build/host/build.ninja ] || cmake --preset host > /dev/null
+cmake --build build/host --target dc_bench_int8 -j2 > /dev/null
+bin=build/host/sim_host/dc_bench_int8
+
+echo "=== 1. host benchmark, float vs int8 (shipped LeWM: obs 13, hidden 256, latent 128)"
+"$bin" --benchmark_min_time=0.2 "$@"
+
+echo
+echo "=== 2. instructions per int8 SO-101 tick on $(uname -m) (valgrind --tool=callgrind)"
+out=$(mktemp)
+valgrind --tool=callgrind --callgrind-out-file="$out" --toggle-collect=int8_control_tick "$bin" --tick-callgrind 2>&1 |
+  grep -E "MACs|refs" | tee "$out.log"
+refs=$(grep refs "$out.log" | tr -d ',' | awk '{print $NF}')
+echo "instructions per tick: $(( refs / 300 )) (300 ticks, N = 10, chunk 30, d = 1)"
+rm -f "$out" "$out.log"

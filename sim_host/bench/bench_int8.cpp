@@ -1,0 +1,167 @@
+// Float vs int8 world model on the host, the shipped SO-101 LeWM (obs 13, hidden 256,
+// latent 128), quantized in process with the checked-in calibration demonstrations:
+//
+//   encode        z = e(o), one observation
+//   predict       one batched dream phase, N predictor evaluations
+//   match         the nearest of N dreams (float L2 / exact int32 L2)
+//
+// at N = 1, 5, 10, 20, 30 in one run, plus the MACs of each. `--tick-callgrind` instead
+// runs 300 SO-101 ticks (N = 10, chunk 30, d = 1) through the int8 execution cycle, with
+// the tick in `int8_control_tick` for valgrind --toggle-collect (scripts/bench_int8.sh).
+#include <benchmark/benchmark.h>
+
+#include <cstdio>
+#include <cstring>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "dreamchunk/candidate_pool.hpp"
+#include "dreamchunk/capacity.hpp"
+#include "dreamchunk/execution_cycle.hpp"
+#include "dreamchunk/jepa_model.hpp"
+#include "dreamchunk/latent_matcher.hpp"
+#include "dreamchunk/quant/jepa_int8_model.hpp"
+#include "quant/quantize.hpp"
+#include "train/export.hpp"
+
+namespace {
+
+using Caps = dc::Capacity<30, 30, 8, 16, 128, 256>;
+
+struct Setup {
+  dc::train::LoadedModel float_file;
+  std::vector<std::uint8_t> int8_file;
+  dc::ModelView int8_view;
+  dc::JepaModel<Caps> fm;
+  dc::JepaInt8Model<Caps> qm;
+  dc::CandidatePool<Caps, float> fpool;
+  dc::CandidatePool<Caps, std::int8_t> qpool;
+  std::vector<float> obs;
+};
+
+Setup& setup() {
+  static Setup* s = [] {
+    auto* p = new Setup();
+    std::string error;
+    dc::sim::DemoSet calib;
+    dc::quant::QuantizeReport rep;
+    const std::string models = std::string(DC_SHIPPED_MODELS_DIR) + "/so101_pick_insert/lewm.dcm";
+    if (!dc::train::load_model_file(models, &p->float_file, &error) ||
+        !dc::sim::read_demos(std::string(DC_TEST_DATA_DIR) + "/so101_pick_insert_calib5.demos", &calib, &error) ||
+        !dc::quant::quantize_jepa(p->float_file.view, calib, dc::quant::QuantizeOptions{}, "{}", &p->int8_file, &rep, &error) ||
+        dc::parse_model(dc::ByteSpan{p->int8_file.data(), p->int8_file.size()}, &p->int8_view) != dc::Error::kOk ||
+        p->fm.bind(p->float_file.view) != dc::Error::kOk || p->qm.bind(p->int8_view) != dc::Error::kOk) {
+      std::fprintf(stderr, "bench_int8: setup failed: %s\n", error.c_str());
+      std::abort();
+    }
+    p->obs = calib.observations;
+    dc::Pcg32 rng(3);
+    for (float& a : p->fpool.actions) a = 0.5f * rng.uniform() - 0.25f;
+    std::memcpy(p->qpool.actions, p->fpool.actions, sizeof p->fpool.actions);
+    const int dim = p->fm.latent_dim();
+    for (int n = 0; n < Caps::kMaxCandidates; ++n) {
+      p->fm.encode(p->obs.data() + static_cast<std::size_t>(n) * 13, p->fpool.phase(0) + n * Caps::kMaxLatent);
+      p->qm.encode(p->obs.data() + static_cast<std::size_t>(n) * 13, p->qpool.phase(0) + n * Caps::kMaxLatent);
+    }
+    (void)dim;
+    std::printf("int8 linear twin: %s; float file %zu B, int8 file %zu B\n", dc::q::linear_variant(), p->float_file.size,
+                p->int8_file.size());
+    return p;
+  }();
+  return *s;
+}
+
+template <class Model, class Pool>
+void run_predict(benchmark::State& state, Model& m, Pool& pool) {
+  const int n = static_cast<int>(state.range(0));
+  for (auto _ : state) {
+    m.predict(n, pool.phase(0), Caps::kMaxLatent, pool.action(0, 0), Caps::kMaxChunk * Caps::kMaxAction, pool.phase(1),
+              Caps::kMaxLatent);
+    benchmark::DoNotOptimize(pool.latents);
+  }
+}
+
+void encode_float(benchmark::State& state) {
+  Setup& s = setup();
+  float z[Caps::kMaxLatent];
+  for (auto _ : state) {
+    s.fm.encode(s.obs.data(), z);
+    benchmark::DoNotOptimize(z);
+  }
+}
+void encode_int8(benchmark::State& state) {
+  Setup& s = setup();
+  std::int8_t z[Caps::kMaxLatent];
+  for (auto _ : state) {
+    s.qm.encode(s.obs.data(), z);
+    benchmark::DoNotOptimize(z);
+  }
+}
+void predict_float(benchmark::State& state) { run_predict(state, setup().fm, setup().fpool); }
+void predict_int8(benchmark::State& state) { run_predict(state, setup().qm, setup().qpool); }
+void match_float(benchmark::State& state) {
+  Setup& s = setup();
+  dc::Pcg32 rng(1);
+  for (auto _ : state)
+    benchmark::DoNotOptimize(dc::match_latent(s.fpool.phase(0), s.fpool.phase(0), Caps::kMaxLatent, static_cast<int>(state.range(0)),
+                                              s.fm.latent_dim(), dc::Selection::kNearestL2, rng));
+}
+void match_int8(benchmark::State& state) {
+  Setup& s = setup();
+  dc::Pcg32 rng(1);
+  for (auto _ : state)
+    benchmark::DoNotOptimize(dc::match_latent(s.qpool.phase(0), s.qpool.phase(0), Caps::kMaxLatent, static_cast<int>(state.range(0)),
+                                              s.qm.latent_dim(), dc::Selection::kNearestL2, rng));
+}
+
+#define DC_SWEEP ->Arg(1)->Arg(5)->Arg(10)->Arg(20)->Arg(30)->Unit(benchmark::kMicrosecond)
+BENCHMARK(encode_float)->Unit(benchmark::kMicrosecond);
+BENCHMARK(encode_int8)->Unit(benchmark::kMicrosecond);
+BENCHMARK(predict_float) DC_SWEEP;
+BENCHMARK(predict_int8) DC_SWEEP;
+BENCHMARK(match_float) DC_SWEEP;
+BENCHMARK(match_int8) DC_SWEEP;
+
+// The SO-101 tick of the int8 cycle (N = 10, chunk 30, d = 1): callgrind's unit.
+using TickCaps = dc::Capacity<10, 30, 6, 16, 128, 256>;
+using TickModel = dc::JepaInt8Model<TickCaps>;
+using TickCycle = dc::ExecutionCycle<TickCaps, TickModel>;
+TickModel g_tick_model;
+TickCycle g_tick_cycle;
+float g_chunks[10 * 30 * 6];
+
+extern "C" __attribute__((noinline)) void int8_control_tick(const float* obs) {
+  g_tick_cycle.begin_tick(obs);
+  if (g_tick_cycle.request_pending()) g_tick_cycle.submit(g_tick_cycle.request().cycle, g_chunks, 10 * 30 * 6);
+  g_tick_cycle.end_tick();
+}
+
+int tick_callgrind() {
+  Setup& s = setup();
+  dc::CycleConfig c;
+  c.candidates = 10;
+  c.chunk_length = 30;
+  c.execution_horizon = 30;
+  c.inference_delay = 1;
+  if (g_tick_model.bind(s.int8_view) != dc::Error::kOk || g_tick_cycle.configure(c, &g_tick_model) != dc::Error::kOk) return 1;
+  std::memcpy(g_chunks, s.fpool.actions, sizeof g_chunks);
+  for (int t = 0; t < 300; ++t) int8_control_tick(s.obs.data() + static_cast<std::size_t>(t) * 13);
+  long encode = 0, predict = 0;
+  for (dc::TensorId id : {dc::TensorId::kEncW0, dc::TensorId::kEncW1, dc::TensorId::kProjW0, dc::TensorId::kProjW1})
+    encode += static_cast<long>(s.int8_view.spec(id)->rows) * s.int8_view.spec(id)->cols;
+  for (dc::TensorId id : {dc::TensorId::kActW0, dc::TensorId::kActW1, dc::TensorId::kPredW0, dc::TensorId::kPredW1, dc::TensorId::kPredW2})
+    predict += static_cast<long>(s.int8_view.spec(id)->rows) * s.int8_view.spec(id)->cols;
+  std::printf("300 int8 ticks done (linear twin %s); MACs: encode %ld, one predictor step %ld, worst tick (encode + 10 steps + match) %ld\n",
+              dc::q::linear_variant(), encode, predict, encode + 10 * predict + 10 * 128);
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  if (argc > 1 && std::strcmp(argv[1], "--tick-callgrind") == 0) return tick_callgrind();
+  benchmark::Initialize(&argc, argv);
+  benchmark::RunSpecifiedBenchmarks();
+  return 0;
+}
