@@ -24,6 +24,7 @@ set_tests_properties(so101_footprint PROPERTIES TIMEOUT 300 PASS_REGULAR_EXPRESS
 # quantized model and a recording (dreamchunk quantize / m7-record) are given.
 set(DC_M7_TICK_MODEL "" CACHE FILEPATH "int8 world model linked into the m7_tick image")
 set(DC_M7_TICK_RECORDING "" CACHE FILEPATH "recording (dreamchunk m7-record) linked into the m7_tick image")
+set(DC_M7_TICK_LATENT_BITS 8 CACHE STRING "latent bits of the m7_tick model (8 or 16, as quantized)")
 if(DC_BARE_METAL AND DC_M7_TICK_MODEL AND DC_M7_TICK_RECORDING)
   configure_file(m7_tick/blobs.S.in ${CMAKE_CURRENT_BINARY_DIR}/m7_tick_blobs.S @ONLY)
   set_source_files_properties(${CMAKE_CURRENT_BINARY_DIR}/m7_tick_blobs.S PROPERTIES
@@ -31,6 +32,7 @@ if(DC_BARE_METAL AND DC_M7_TICK_MODEL AND DC_M7_TICK_RECORDING)
   dc_add_image(NAME m7_tick SOURCES m7_tick/m7_tick.cpp ${CMAKE_CURRENT_BINARY_DIR}/m7_tick_blobs.S
                LIBS dc_core dc_firmware)
   target_compile_options(m7_tick PRIVATE $<$<COMPILE_LANGUAGE:CXX>:-fno-exceptions -fno-rtti>)
+  target_compile_definitions(m7_tick PRIVATE DC_M7_TICK_LATENT_BITS=${DC_M7_TICK_LATENT_BITS})
   dc_print_size(m7_tick)
 endif()
 

@@ -63,20 +63,23 @@ MatchResult match_latent(const float* z, const float* column, int ld, int n, int
   return m;
 }
 
-MatchResult match_latent(const std::int8_t* z, const std::int8_t* column, int ld, int n, int dim,
-                         Selection selection, Pcg32& rng) {
+namespace {
+// Integer latents: the choice on the exact squared distance (Acc: int32 for int8, int64
+// for int16 latents), ties to the lowest index.
+template <class L, class Acc>
+MatchResult match_integer(const L* z, const L* column, int ld, int n, int dim, Selection selection, Pcg32& rng) {
   MatchResult m;
-  std::int32_t best_sq = 0;
-  std::int32_t chosen_sq = 0;
+  Acc best_sq = 0;
+  Acc chosen_sq = 0;
   float best_cos = -2.0f;
   int best_cos_index = 0;
-  const std::int32_t z_sq = q::dot(z, z, dim);
+  const Acc z_sq = q::dot(z, z, dim);
   const int random_pick = selection == Selection::kRandomSwitch
                               ? static_cast<int>(rng.bounded(static_cast<std::uint32_t>(n)))
                               : -1;
   for (int i = 0; i < n; ++i) {
-    const std::int8_t* p = column + static_cast<long>(i) * ld;
-    const std::int32_t sq = q::squared_distance(z, p, dim);
+    const L* p = column + static_cast<long>(i) * ld;
+    const Acc sq = q::squared_distance(z, p, dim);
     if (i == 0 || sq < best_sq) {
       best_sq = sq;
       m.nearest = i;
@@ -107,6 +110,18 @@ MatchResult match_latent(const std::int8_t* z, const std::int8_t* column, int ld
   m.nearest_distance = std::sqrt(static_cast<float>(best_sq));
   m.chosen_distance = std::sqrt(static_cast<float>(chosen_sq));
   return m;
+}
+
+}  // namespace
+
+MatchResult match_latent(const std::int8_t* z, const std::int8_t* column, int ld, int n, int dim,
+                         Selection selection, Pcg32& rng) {
+  return match_integer<std::int8_t, std::int32_t>(z, column, ld, n, dim, selection, rng);
+}
+
+MatchResult match_latent(const std::int16_t* z, const std::int16_t* column, int ld, int n, int dim,
+                         Selection selection, Pcg32& rng) {
+  return match_integer<std::int16_t, std::int64_t>(z, column, ld, n, dim, selection, rng);
 }
 
 }  // namespace dc

@@ -272,6 +272,10 @@ Error validate_int8_jepa(const ModelView& v) {
     if (qp[s] < 0) return Error::kBadQuantParams;
   const std::int32_t act_bits = qp[kQpActivationBits];
   if (act_bits != 8 && act_bits != 16) return Error::kBadQuantParams;
+  const std::int32_t latent_bits = qp[kQpLatentBits];
+  if (latent_bits != 8 && latent_bits != 16) return Error::kBadQuantParams;
+  // An int16 latent is an int16 input of the predictor's first Linear.
+  if (latent_bits == 16 && v.dims[kDimLatent] + v.dims[kDimActionEmbed] > 516) return Error::kBadDimensions;
   // int16 activations into int8 weights: in x 127 x 32767 must fit the int32 accumulator.
   if (act_bits == 16) {
     const ModelDims& d = v.dims;

@@ -54,11 +54,12 @@ void rms_norm_silu(std::int16_t* X, int ldx, int n, int dim, const std::int16_t*
   }
 }
 
-void layer_norm(const std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
-                const std::int32_t* beta, const NormParams& p, std::int8_t* Y, int ldy) {
+template <class Out>
+void layer_norm_impl(const std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
+                     const std::int32_t* beta, const NormParams& p, Out* Y, int ldy, std::int32_t out_max) {
   for (int r = 0; r < n; ++r) {
     const std::int16_t* x = X + static_cast<long>(r) * ldx;
-    std::int8_t* y = Y + static_cast<long>(r) * ldy;
+    Out* y = Y + static_cast<long>(r) * ldy;
     std::int32_t sum = 0;
     for (int i = 0; i < dim; ++i) sum += x[i];
     // d = dim (x - mean): exact, no division.
@@ -72,9 +73,19 @@ void layer_norm(const std::int16_t* X, int ldx, int n, int dim, const std::int16
       const std::int32_t d = x[i] * dim - sum;
       const std::int32_t nq = normalise(d, inv);
       const std::int32_t v = multiply_by_quantized_multiplier(nq * gamma[i], p.gamma_multiplier, p.gamma_shift);
-      y[i] = static_cast<std::int8_t>(clamp_i32(saturate_i32(static_cast<std::int64_t>(v) + beta[i]), -127, 127));
+      y[i] = static_cast<Out>(clamp_i32(saturate_i32(static_cast<std::int64_t>(v) + beta[i]), -out_max, out_max));
     }
   }
+}
+
+void layer_norm(const std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
+                const std::int32_t* beta, const NormParams& p, std::int8_t* Y, int ldy) {
+  layer_norm_impl(X, ldx, n, dim, gamma, beta, p, Y, ldy, 127);
+}
+
+void layer_norm(const std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
+                const std::int32_t* beta, const NormParams& p, std::int16_t* Y, int ldy) {
+  layer_norm_impl(X, ldx, n, dim, gamma, beta, p, Y, ldy, 32767);
 }
 
 std::int32_t squared_distance(const std::int8_t* a, const std::int8_t* b, int dim) {
@@ -89,6 +100,21 @@ std::int32_t squared_distance(const std::int8_t* a, const std::int8_t* b, int di
 std::int32_t dot(const std::int8_t* a, const std::int8_t* b, int dim) {
   std::int32_t s = 0;
   for (int i = 0; i < dim; ++i) s += a[i] * b[i];
+  return s;
+}
+
+std::int64_t squared_distance(const std::int16_t* a, const std::int16_t* b, int dim) {
+  std::int64_t s = 0;
+  for (int i = 0; i < dim; ++i) {
+    const std::int64_t d = a[i] - b[i];
+    s += d * d;
+  }
+  return s;
+}
+
+std::int64_t dot(const std::int16_t* a, const std::int16_t* b, int dim) {
+  std::int64_t s = 0;
+  for (int i = 0; i < dim; ++i) s += static_cast<std::int32_t>(a[i]) * b[i];
   return s;
 }
 

@@ -25,7 +25,11 @@ namespace {
 // SO-101 int8 capacities: N = 10, chunk 30, 6 servos, obs <= 16, latent 128, width 256
 // (the shipped LeWM / EB-JEPA sizes).
 using Caps = dc::Capacity<10, 30, 6, 16, 128, 256>;
+#if DC_M7_TICK_LATENT_BITS == 16
+using Model = dc::JepaInt16LatentModel<Caps>;
+#else
 using Model = dc::JepaInt8Model<Caps>;
+#endif
 using Cycle = dc::ExecutionCycle<Caps, Model>;
 
 Model g_model;
@@ -84,8 +88,8 @@ int main() {
     std::printf("m7_tick: cannot start: %s%s\n", dc::error_name(e), rec_ok ? "" : ", bad recording");
     return 1;
   }
-  std::printf("m7_tick: int8 model %u bytes in flash, linear twin %s, N = %d, chunk %d, d = 1, %u ticks\n",
-              static_cast<unsigned>(model_size), dc::q::linear_variant(), c.candidates, c.chunk_length,
+  std::printf("m7_tick: int8 model (int%d latent) %u bytes in flash, linear twin %s, N = %d, chunk %d, d = 1, %u ticks\n",
+              Model::kLatentBits, static_cast<unsigned>(model_size), dc::q::linear_variant(), c.candidates, c.chunk_length,
               static_cast<unsigned>(rec.ticks));
 
   // Calibration: 2 instructions per iteration (subs, bne).

@@ -368,6 +368,8 @@ int main(int argc, char** argv) {
       ->capture_default_str()->check(CLI::Range(0.05, 4.0));
   qz->add_option("--activation-bits", qz_opt.activation_bits, "Hidden activations: 8 or 16 (the latent stays int8)")
       ->capture_default_str()->check(CLI::IsMember({8, 16}));
+  qz->add_option("--latent-bits", qz_opt.latent_bits, "Latent (pools, matcher) and action embedding: 8 or 16")
+      ->capture_default_str()->check(CLI::IsMember({8, 16}));
   qz->add_option("--candidates", qz_candidates, "N of the agreement check")->capture_default_str()->check(CLI::Range(1, 32));
   qz->callback([&]() {
     auto fail = [](const std::string& what) {
@@ -396,7 +398,7 @@ int main(int argc, char** argv) {
       dc::quant::AgreementReport ar;
       if (!dc::quant::measure_agreement(fm.view, qm.view, pm.view, held, qz_candidates, 1, &ar, &error)) fail(error);
       std::printf("held-out agreement (N = %d): %zu of %zu ticks choose the same candidate (%.2f %%); "
-                  "float with its latents on the int8 grid %.2f %%; clear-margin ticks %zu of %zu (%.2f %%); latent relative error: encode %.4f, dreams %.4f (1 step %.4f, %d steps %.4f)\n",
+                  "float with its latents on the latent grid %.2f %%; clear-margin ticks %zu of %zu (%.2f %%); latent relative error: encode %.4f, dreams %.4f (1 step %.4f, %d steps %.4f)\n",
                   qz_candidates, ar.agreeing, ar.ticks, 100.0 * static_cast<double>(ar.agreeing) / static_cast<double>(std::max<std::size_t>(ar.ticks, 1)),
                   100.0 * static_cast<double>(ar.grid_agreeing) / static_cast<double>(std::max<std::size_t>(ar.ticks, 1)),
                   ar.clear_agreeing, ar.clear_ticks,

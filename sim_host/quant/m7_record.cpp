@@ -14,10 +14,12 @@
 namespace dc {
 namespace quant {
 
-bool write_tick_recording(const ModelView& int8_model, const ModelView& policy_view, const sim::DemoSet& demos,
-                          const RecordOptions& opt, const std::string& path, std::uint32_t* hash, std::string* error) {
+namespace {
+
+template <class Model>
+bool record(const ModelView& int8_model, const ModelView& policy_view, const sim::DemoSet& demos,
+            const RecordOptions& opt, const std::string& path, std::uint32_t* hash, std::string* error) {
   using Caps = Capacity<32, 64, 16, 128, 512, 1024>;
-  using Model = JepaInt8Model<Caps>;
   auto model = std::make_unique<Model>();
   auto cycle = std::make_unique<ExecutionCycle<Caps, Model>>();
   policy::FlowPolicy pol;
@@ -78,6 +80,17 @@ bool write_tick_recording(const ModelView& int8_model, const ModelView& policy_v
   }
   *hash = fh;
   return true;
+}
+
+}  // namespace
+
+bool write_tick_recording(const ModelView& int8_model, const ModelView& policy_view, const sim::DemoSet& demos,
+                          const RecordOptions& opt, const std::string& path, std::uint32_t* hash, std::string* error) {
+  using Caps = Capacity<32, 64, 16, 128, 512, 1024>;
+  const std::int32_t* qp = int8_model.tensor_i32(TensorId::kQParams);
+  if (qp != nullptr && qp[kQpLatentBits] == 16)
+    return record<JepaInt16LatentModel<Caps>>(int8_model, policy_view, demos, opt, path, hash, error);
+  return record<JepaInt8Model<Caps>>(int8_model, policy_view, demos, opt, path, hash, error);
 }
 
 }  // namespace quant

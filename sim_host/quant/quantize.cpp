@@ -320,10 +320,19 @@ bool quantize_jepa(const ModelView& fm, const sim::DemoSet& calib, const Quantiz
   }
   b.activation_bits = opt.activation_bits;
   b.qp[kQpActivationBits] = opt.activation_bits;
+  b.qp[kQpLatentBits] = opt.latent_bits;
   const double s_obs = step_of(c.obs, 32767, 1.25), s_act = step_of(c.act, 32767, 1.25);
-  const double s_e = step_of(c.embed, 127, 1.0), s_ea = step_of(c.action_embed, 127, 1.0);
+  if (opt.latent_bits != 8 && opt.latent_bits != 16) {
+    *error = "latent bits must be 8 or 16";
+    return false;
+  }
+  const int z_max = opt.latent_bits == 16 ? 32767 : 127;
+  // The encoder's embedding follows the activations, the action embedding the latent
+  // (it shares the predictor's input with z: one step scale).
+  const double s_e = step_of(c.embed, opt.activation_bits == 16 ? 32767 : 127, 1.0);
+  const double s_ea = step_of(c.action_embed, z_max, 1.0);
   const double s_vl = step_of(c.latent_in, 32767, 1.25), s_vp = step_of(c.pred_ln_in, 32767, 1.25);
-  const double s_z = step_of(c.z, 127, opt.latent_headroom);
+  const double s_z = step_of(c.z, z_max, opt.latent_headroom);
   const double q16 = std::ldexp(1.0, -kQInputFracBits);
   b.set_multiplier(kQpObsMultiplier, kQpObsShift, q16 / s_obs);
   b.set_multiplier(kQpActMultiplier, kQpActShift, q16 / s_act);
@@ -364,21 +373,24 @@ bool quantize_jepa(const ModelView& fm, const sim::DemoSet& calib, const Quantiz
 }
 
 namespace {
+template <class L>
 void round_to_grid(float* z, int dim, double step) {
+  const double qmax = sizeof(L) == 1 ? 127.0 : 32767.0;
   for (int i = 0; i < dim; ++i)
-    z[i] = static_cast<float>(std::clamp(std::round(z[i] / step), -127.0, 127.0) * step);
+    z[i] = static_cast<float>(std::clamp(std::round(z[i] / step), -qmax, qmax) * step);
 }
 }  // namespace
 
-bool measure_agreement(const ModelView& float_model, const ModelView& int8_model, const ModelView& policy_view,
-                       const sim::DemoSet& demos, int candidates, std::uint64_t seed, AgreementReport* report,
-                       std::string* error) {
+template <class L>
+bool measure_impl(const ModelView& float_model, const ModelView& int8_model, const ModelView& policy_view,
+                  const sim::DemoSet& demos, int candidates, std::uint64_t seed, AgreementReport* report,
+                  std::string* error) {
   // Pools on the heap: host tool, paper-size capacities.
   using Caps = Capacity<32, 64, 16, 128, 512, 1024>;
   auto fm = std::make_unique<JepaModel<Caps>>();
-  auto qm = std::make_unique<JepaInt8Model<Caps>>();
+  auto qm = std::make_unique<JepaQuantModel<Caps, L>>();
   auto fpool = std::make_unique<CandidatePool<Caps, float>>();
-  auto qpool = std::make_unique<CandidatePool<Caps, std::int8_t>>();
+  auto qpool = std::make_unique<CandidatePool<Caps, L>>();
   auto gpool = std::make_unique<CandidatePool<Caps, float>>();
   Error e = fm->bind(float_model);
   if (e == Error::kOk) e = qm->bind(int8_model);
@@ -399,7 +411,7 @@ bool measure_agreement(const ModelView& float_model, const ModelView& int8_model
   std::vector<float> chunks(static_cast<std::size_t>(candidates) * h * a_dim);
   double enc_err = 0, dream_err = 0, first_err = 0, last_err = 0;
   std::size_t enc_n = 0, dream_n = 0, pools = 0;
-  auto rel_err = [&](const float* zf, const std::int8_t* zq) {
+  auto rel_err = [&](const float* zf, const L* zq) {
     double num = 0, den = 0;
     for (int i = 0; i < dim; ++i) {
       const double d = zq[i] * s_z - zf[i];
@@ -409,7 +421,7 @@ bool measure_agreement(const ModelView& float_model, const ModelView& int8_model
     return std::sqrt(num / std::max(den, 1e-30));
   };
   float zf[Caps::kMaxLatent];
-  std::int8_t zq[Caps::kMaxLatent];
+  L zq[Caps::kMaxLatent];
   for (const sim::DemoEpisode& ep : demos.episodes) {
     for (std::uint64_t c = 0; c + static_cast<std::uint64_t>(h) <= ep.length; c += static_cast<std::uint64_t>(h)) {
       const float* o_c = demos.observations.data() + (ep.start + c) * o_dim;
@@ -421,7 +433,7 @@ bool measure_agreement(const ModelView& float_model, const ModelView& int8_model
       for (int n = 0; n < candidates; ++n) {
         if (n > 0) {
           std::memcpy(fpool->phase(0) + n * Caps::kMaxLatent, fpool->phase(0), sizeof(float) * dim);
-          std::memcpy(qpool->phase(0) + n * Caps::kMaxLatent, qpool->phase(0), static_cast<std::size_t>(dim));
+          std::memcpy(qpool->phase(0) + n * Caps::kMaxLatent, qpool->phase(0), sizeof(L) * static_cast<std::size_t>(dim));
         }
         for (int k = 0; k < h; ++k) {
           std::memcpy(fpool->action(n, k), chunks.data() + (n * h + k) * a_dim, sizeof(float) * a_dim);
@@ -433,11 +445,11 @@ bool measure_agreement(const ModelView& float_model, const ModelView& int8_model
       // The float model with its latents rounded to the int8 grid after every encode and
       // dream step: what an int8 latent alone costs, whatever the rest of the network.
       *gpool = *fpool;
-      for (int n = 0; n < candidates; ++n) round_to_grid(gpool->phase(0) + n * Caps::kMaxLatent, dim, s_z);
+      for (int n = 0; n < candidates; ++n) round_to_grid<L>(gpool->phase(0) + n * Caps::kMaxLatent, dim, s_z);
       for (int k = 0; k + 1 < h; ++k) {
         fm->predict(candidates, gpool->phase(k), Caps::kMaxLatent, gpool->action(0, k), Caps::kMaxChunk * Caps::kMaxAction,
                     gpool->phase(k + 1), Caps::kMaxLatent);
-        for (int n = 0; n < candidates; ++n) round_to_grid(gpool->phase(k + 1) + n * Caps::kMaxLatent, dim, s_z);
+        for (int n = 0; n < candidates; ++n) round_to_grid<L>(gpool->phase(k + 1) + n * Caps::kMaxLatent, dim, s_z);
       }
       advance_rollout(*qpool, *qm, candidates, h, h, h);
       for (int k = 1; k < h; ++k)
@@ -459,7 +471,7 @@ bool measure_agreement(const ModelView& float_model, const ModelView& int8_model
         const MatchResult mq = match_latent(zq, qpool->phase(k), Caps::kMaxLatent, candidates, dim, Selection::kNearestL2, rng);
         float zg[Caps::kMaxLatent];
         std::memcpy(zg, zf, sizeof(float) * dim);
-        round_to_grid(zg, dim, s_z);
+        round_to_grid<L>(zg, dim, s_z);
         r.grid_agreeing += mf.chosen == match_latent(zg, gpool->phase(k), Caps::kMaxLatent, candidates, dim,
                                                      Selection::kNearestL2, rng).chosen;
         double best = 1e300, second = 1e300;
@@ -489,6 +501,15 @@ bool measure_agreement(const ModelView& float_model, const ModelView& int8_model
   r.chunk = h;
   *report = r;
   return true;
+}
+
+bool measure_agreement(const ModelView& float_model, const ModelView& int8_model, const ModelView& policy_view,
+                       const sim::DemoSet& demos, int candidates, std::uint64_t seed, AgreementReport* report,
+                       std::string* error) {
+  const std::int32_t* qp = int8_model.tensor_i32(TensorId::kQParams);
+  if (qp != nullptr && qp[kQpLatentBits] == 16)
+    return measure_impl<std::int16_t>(float_model, int8_model, policy_view, demos, candidates, seed, report, error);
+  return measure_impl<std::int8_t>(float_model, int8_model, policy_view, demos, candidates, seed, report, error);
 }
 
 }  // namespace quant

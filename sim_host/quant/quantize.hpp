@@ -23,6 +23,8 @@ struct QuantizeOptions {
   // weights, the "16x8" scheme). Observations and actions enter as int16, the latent
   // is int8, in both.
   int activation_bits = 8;
+  // The latent (pools, matcher, the predictor's input) and the action embedding: 8 or 16.
+  int latent_bits = 8;
 };
 
 struct QuantizeReport {

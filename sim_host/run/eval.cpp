@@ -265,6 +265,8 @@ bool run_eval(const std::string& task_name, const EvalConfig& cfg, EvalResult* r
                                                       : static_cast<int>(wd[kDimLatent]);
   if (cfg.int8 != (wm.view.kind == ModelKind::kJepaInt8))
     *error = cfg.wm_file + (cfg.int8 ? ": --int8 needs an int8 world model (dreamchunk quantize)" : ": an int8 world model needs --int8");
+  else if (wm.view.kind == ModelKind::kJepaInt8 && wm.view.tensor_i32(TensorId::kQParams)[kQpLatentBits] == 16)
+    ok = run_all<JepaInt16LatentModel<EvalCaps>>(task_name, cfg, wm.view, pol.view, c, latent, &totals, &match_us, error);
   else if (wm.view.kind == ModelKind::kJepaInt8)
     ok = run_all<JepaInt8Model<EvalCaps>>(task_name, cfg, wm.view, pol.view, c, latent, &totals, &match_us, error);
   else if (wm.view.kind == ModelKind::kJepa)

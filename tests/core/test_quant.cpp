@@ -227,6 +227,18 @@ TEST_CASE("int8 distance and dot are exact") {
   }
   CHECK(q::squared_distance(a, b, 300) == sq);
   CHECK(q::dot(a, b, 300) == d);
+  static std::int16_t a16[300], b16[300];
+  for (int i = 0; i < 300; ++i) {
+    a16[i] = static_cast<std::int16_t>(random_i32(rng, -32767, 32767));
+    b16[i] = static_cast<std::int16_t>(random_i32(rng, -32767, 32767));
+  }
+  std::int64_t sq16 = 0, d16 = 0;
+  for (int i = 0; i < 300; ++i) {
+    sq16 += static_cast<std::int64_t>(a16[i] - b16[i]) * (a16[i] - b16[i]);
+    d16 += static_cast<std::int64_t>(a16[i]) * b16[i];
+  }
+  CHECK(q::squared_distance(a16, b16, 300) == sq16);  // beyond int32: 300 x 65534^2
+  CHECK(q::dot(a16, b16, 300) == d16);
 }
 
 TEST_CASE("int8 model file: parses, binds, and refuses the float model types") {
@@ -316,18 +328,19 @@ TEST_CASE("int8 model file: one named error per bad quantization value") {
 // The golden run: a seeded int8 model, integer-derived inputs and an integer plant, the
 // execution cycle for 8 replanning cycles. The hash covers every encoded latent, every
 // dream of every pool and every selection; all presets must reproduce it.
-TEST_CASE("golden: int8 dreams and selections hash the same on every target") {
-  constexpr std::uint32_t kGoldenHash = 0xbecb8f80u;
+template <class Model, class Cycle>
+std::uint32_t golden_run(Model& model, Cycle& cycle, int latent_bits) {
+  using L = typename Model::Latent;
   constexpr int kN = 6, kH = 8, kS = 6, kObs = 12, kAct = 3;
-  const std::size_t n = make_model();
+  const std::size_t n = test::make_int8_seeded_model(test::small_jepa_dims(), 77, g_file, sizeof g_file, latent_bits);
   REQUIRE(parse_model(ByteSpan{g_file, n}, &g_view) == Error::kOk);
-  REQUIRE(g_model.bind(g_view) == Error::kOk);
+  REQUIRE(model.bind(g_view) == Error::kOk);
   CycleConfig c;
   c.candidates = kN;
   c.chunk_length = kH;
   c.execution_horizon = kS;
   c.inference_delay = 1;
-  REQUIRE(g_cycle.configure(c, &g_model) == Error::kOk);
+  REQUIRE(cycle.configure(c, &model) == Error::kOk);
   Pcg32 rng(2026);
   std::int32_t state[kObs];  // plant state in steps of 1/1024
   for (std::int32_t& s : state) s = random_i32(rng, -1024, 1024);
@@ -337,22 +350,22 @@ TEST_CASE("golden: int8 dreams and selections hash the same on every target") {
   int matched = 0, exact = 0, distinct = 0;
   for (int t = 0; t < 8 * kS; ++t) {
     for (int i = 0; i < kObs; ++i) obs[i] = static_cast<float>(state[i]) / 1024.0f;
-    g_cycle.begin_tick(obs);
-    h = fnv1a(h, g_cycle.observation_latent(), static_cast<std::size_t>(g_model.latent_dim()));
-    if (g_cycle.request_pending()) {
+    cycle.begin_tick(obs);
+    h = fnv1a(h, cycle.observation_latent(), sizeof(L) * static_cast<std::size_t>(model.latent_dim()));
+    if (cycle.request_pending()) {
       for (float& a : chunks) a = static_cast<float>(random_i32(rng, -1536, 1536)) / 1024.0f;
-      REQUIRE(g_cycle.submit(g_cycle.request().cycle, chunks, kN * kH * kAct) == Error::kOk);
+      REQUIRE(cycle.submit(cycle.request().cycle, chunks, kN * kH * kAct) == Error::kOk);
     }
-    const TickTelemetry& tel = g_cycle.end_tick();
+    const TickTelemetry& tel = cycle.end_tick();
     if (tel.action_valid) {
       ++matched;
       // The cycle's choice is the exact integer argmin over the current phase.
-      const auto& pool = g_cycle.front();
-      std::int32_t best = INT32_MAX;
+      const auto& pool = cycle.front();
+      std::int64_t best = INT64_MAX;
       int best_n = 0;
       for (int j = 0; j < kN; ++j) {
-        const std::int32_t d = q::squared_distance(g_cycle.observation_latent(), pool.latent(j, tel.pool_index),
-                                                   g_model.latent_dim());
+        const std::int64_t d = q::squared_distance(cycle.observation_latent(), pool.latent(j, tel.pool_index),
+                                                   model.latent_dim());
         if (d < best) {
           best = d;
           best_n = j;
@@ -364,21 +377,34 @@ TEST_CASE("golden: int8 dreams and selections hash the same on every target") {
     const std::int16_t chosen = tel.chosen;
     h = fnv1a(h, &chosen, sizeof chosen);
     if (tel.swapped) {
-      const auto& pool = g_cycle.front();
-      for (int k = 0; k < kH; ++k) h = fnv1a(h, pool.phase(k), sizeof(std::int8_t) * kN * TestCaps::kMaxLatent);
+      const auto& pool = cycle.front();
+      for (int k = 0; k < kH; ++k) h = fnv1a(h, pool.phase(k), sizeof(L) * kN * TestCaps::kMaxLatent);
     }
     // Integer plant: decay plus the executed action (read back as Q10) through a mix.
-    const float* a = g_cycle.action();
+    const float* a = cycle.action();
     for (int i = 0; i < kObs; ++i) {
       std::int32_t u = 0;
       for (int j = 0; a != nullptr && j < kAct; ++j) u += ((i + 2 * j) % 5 - 2) * q::float_to_fixed(a[j], 10);
       state[i] = state[i] * 7 / 8 + u / 4 + ((t + i) % 7) * 16 - 48;
     }
   }
-  std::printf("golden int8 hash: 0x%08x (%d matched ticks, %d with distinct dreams)\n", static_cast<unsigned>(h), matched,
-              distinct);
+  std::printf("golden hash, int%d latent: 0x%08x (%d matched ticks, %d with distinct dreams)\n", latent_bits,
+              static_cast<unsigned>(h), matched, distinct);
   CHECK(matched == 8 * kS - 1);
   CHECK(exact == matched);
   CHECK(distinct > matched / 2);  // the dreams really differ: the hash is not of a constant
-  CHECK(h == kGoldenHash);
+  return h;
+}
+
+JepaInt16LatentModel<TestCaps> g_model16;
+ExecutionCycle<TestCaps, JepaInt16LatentModel<TestCaps>> g_cycle16;
+
+TEST_CASE("golden: int8 dreams and selections hash the same on every target") {
+  CHECK(golden_run(g_model, g_cycle, 8) == 0xbecb8f80u);
+}
+
+TEST_CASE("golden: int16-latent dreams and selections hash the same on every target") {
+  CHECK(golden_run(g_model16, g_cycle16, 16) == 0x2c6fcbcau);
+  // The file's latent bits decide the model type.
+  CHECK(g_model.bind(g_view) == Error::kWrongModelKind);
 }

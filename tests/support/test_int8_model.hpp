@@ -18,6 +18,7 @@ namespace test {
 struct Int8Seed {
   Pcg32 rng;
   const ModelDims* dims;
+  int latent_bits;  // 8 or 16: an int16 latent and action embedding get 8 more bits of output
 };
 
 inline std::int32_t seeded_multiplier(Pcg32& rng) {
@@ -56,19 +57,21 @@ inline void fill_int8_seeded(void* ctx, const TensorSpec& spec, void* dst) {
     for (int e : ln) {
       qp[e] = static_cast<std::int32_t>(1 + rng.bounded(64));
       qp[e + 1] = seeded_multiplier(rng);
-      qp[e + 2] = -19;  // -> ~32 int8 steps per unit
+      qp[e + 2] = s->latent_bits == 16 ? -11 : -19;  // -> ~32 int8 (~8000 int16) steps per unit
     }
     qp[kQpResidualMultiplier] = seeded_multiplier(rng);
-    qp[kQpResidualShift] = 6;
+    qp[kQpResidualShift] = s->latent_bits == 16 ? -2 : 6;
     qp[kQpLatentScaleBits] = 0x3D010204;  // about 1/32
     qp[kQpActivationBits] = 8;
+    qp[kQpLatentBits] = s->latent_bits;
     return;
   }
   if (std::strstr(name, ".rq") != nullptr) {
     auto* rq = static_cast<std::int32_t*>(dst);
     for (std::uint32_t o = 0; o < spec.rows; ++o) {
       rq[2 * o] = seeded_multiplier(rng);
-      rq[2 * o + 1] = seeded_shift(spec.id) - static_cast<std::int32_t>(rng.bounded(2));
+      const bool wide = s->latent_bits == 16 && spec.id == TensorId::kQActRq1;
+      rq[2 * o + 1] = seeded_shift(spec.id) + (wide ? 8 : 0) - static_cast<std::int32_t>(rng.bounded(2));
     }
     return;
   }
@@ -109,8 +112,8 @@ inline void fill_int8_seeded(void* ctx, const TensorSpec& spec, void* dst) {
 }
 
 inline std::size_t make_int8_seeded_model(const ModelDims& dims, std::uint64_t seed, std::uint8_t* buf,
-                                          std::size_t capacity) {
-  Int8Seed s{Pcg32(seed), &dims};
+                                          std::size_t capacity, int latent_bits = 8) {
+  Int8Seed s{Pcg32(seed), &dims, latent_bits};
   std::size_t written = 0;
   const Error e = write_model_raw(ModelKind::kJepaInt8, dims, 1e-6f, 1e-5f, fill_int8_seeded, &s, buf, capacity, &written);
   return e == Error::kOk ? written : 0;

@@ -35,5 +35,8 @@ MatchResult match_latent(const float* z, const float* column, int ld, int n, int
 // integer dot products through a float cosine.
 MatchResult match_latent(const std::int8_t* z, const std::int8_t* column, int ld, int n, int dim,
                          Selection selection, Pcg32& rng);
+// The same on int16 latents (JepaInt16LatentModel), squared distances in int64.
+MatchResult match_latent(const std::int16_t* z, const std::int16_t* column, int ld, int n, int dim,
+                         Selection selection, Pcg32& rng);
 
 }  // namespace dc

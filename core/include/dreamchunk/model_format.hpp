@@ -116,7 +116,8 @@ enum QParam : int {
   kQpPredLnEps, kQpPredLnGammaM, kQpPredLnGammaShift,
   kQpResidualMultiplier, kQpResidualShift,  // z (latent step) -> predictor LayerNorm input
   kQpLatentScaleBits,  // f32 bits of the latent step: telemetry distances only
-  kQpActivationBits,   // 8 or 16: the SiLU outputs (hidden activations); the latent is int8 always
+  kQpActivationBits,   // 8 or 16: the SiLU outputs (hidden activations)
+  kQpLatentBits,       // 8 or 16: the latent (pools, matcher); JepaInt8Model / JepaInt16LatentModel
   kQParamCount
 };
 constexpr int kQInputFracBits = 16;  // float inputs enter as Q16.16

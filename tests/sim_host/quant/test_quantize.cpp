@@ -16,7 +16,7 @@ using namespace dc;
 
 namespace {
 
-void check_model(const char* wm) {
+void check_model(const char* wm, int latent_bits = 8, int activation_bits = 8, double agreement_floor = 0.5) {
   const std::string models = std::string(DC_SHIPPED_MODELS_DIR) + "/so101_pick_insert/";
   train::LoadedModel fm, pm;
   sim::DemoSet calib, held;
@@ -27,8 +27,11 @@ void check_model(const char* wm) {
   REQUIRE(sim::read_demos(std::string(DC_TEST_DATA_DIR) + "/so101_pick_insert_heldout3.demos", &held, &error));
   std::vector<std::uint8_t> a, b;
   quant::QuantizeReport rep;
-  REQUIRE(quant::quantize_jepa(fm.view, calib, quant::QuantizeOptions{}, "{}", &a, &rep, &error));
-  REQUIRE(quant::quantize_jepa(fm.view, calib, quant::QuantizeOptions{}, "{}", &b, &rep, &error));
+  quant::QuantizeOptions opt;
+  opt.latent_bits = latent_bits;
+  opt.activation_bits = activation_bits;
+  REQUIRE(quant::quantize_jepa(fm.view, calib, opt, "{}", &a, &rep, &error));
+  REQUIRE(quant::quantize_jepa(fm.view, calib, opt, "{}", &b, &rep, &error));
   CHECK(a == b);  // deterministic
   CHECK(rep.saturated_multipliers == 0);
   CHECK(a.size() * 3 < fm.size);  // int8 weights: under a third of the float file
@@ -38,21 +41,22 @@ void check_model(const char* wm) {
   quant::AgreementReport ar;
   REQUIRE(quant::measure_agreement(fm.view, qv, pm.view, held, 10, 1, &ar, &error));
   const double agree = static_cast<double>(ar.agreeing) / static_cast<double>(ar.ticks);
-  std::printf("%s int8 vs float, N = 10, %zu held-out ticks: same choice %.1f %% (float on the int8 latent grid %.1f %%; clear-margin ticks %.1f %%); "
+  std::printf("%s int8 (latent %d, activations %d bits) vs float, N = 10, %zu held-out ticks: same choice %.1f %% (float on the latent grid %.1f %%; clear-margin ticks %.1f %%); "
               "latent relative error encode %.4f, dreams 1 step %.4f, %d steps %.4f\n",
-              wm, ar.ticks, 100.0 * agree, 100.0 * static_cast<double>(ar.grid_agreeing) / static_cast<double>(ar.ticks),
+              wm, latent_bits, activation_bits, ar.ticks, 100.0 * agree, 100.0 * static_cast<double>(ar.grid_agreeing) / static_cast<double>(ar.ticks),
               100.0 * static_cast<double>(ar.clear_agreeing) / static_cast<double>(ar.clear_ticks),
               ar.encode_rel_error, ar.dream_rel_error_first, ar.chunk - 1, ar.dream_rel_error_last);
   CHECK(ar.ticks > 300);
   CHECK(ar.encode_rel_error < 0.1);
   CHECK(ar.dream_rel_error_first < 0.1);
-  CHECK(agree > 0.5);
+  CHECK(agree > agreement_floor);
 }
 
 }  // namespace
 
 TEST_CASE("quantize: LeWM") { check_model("lewm"); }
 TEST_CASE("quantize: EB-JEPA") { check_model("ebjepa"); }
+TEST_CASE("quantize: LeWM, int16 latent and activations") { check_model("lewm", 16, 16, 0.85); }
 
 TEST_CASE("quantize: refuses a model that is not a float JEPA") {
   const std::string models = std::string(DC_SHIPPED_MODELS_DIR) + "/so101_pick_insert/";

@@ -44,13 +44,19 @@ constexpr int kSiluLutSize = 257;
 void rms_norm_silu(std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
                    const NormParams& p, const std::int16_t* lut);
 
-// Per row: LayerNorm of X (int16 domain) -> x gamma + beta -> int8 Y.
+// Per row: LayerNorm of X (int16 domain) -> x gamma + beta -> Y, int8 [-127, 127] or
+// int16 [-32767, 32767] (the latent's type).
 void layer_norm(const std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
                 const std::int32_t* beta, const NormParams& p, std::int8_t* Y, int ldy);
+void layer_norm(const std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
+                const std::int32_t* beta, const NormParams& p, std::int16_t* Y, int ldy);
 
-// Exact squared Euclidean distance and dot product of two int8 vectors (dim <= 65536).
+// Exact squared Euclidean distance and dot product of two int8 vectors (dim <= 65536),
+// and of two int16 vectors in int64 (dim <= 2^32).
 std::int32_t squared_distance(const std::int8_t* a, const std::int8_t* b, int dim);
 std::int32_t dot(const std::int8_t* a, const std::int8_t* b, int dim);
+std::int64_t squared_distance(const std::int16_t* a, const std::int16_t* b, int dim);
+std::int64_t dot(const std::int16_t* a, const std::int16_t* b, int dim);
 
 }  // namespace q
 }  // namespace dc

@@ -56,15 +56,21 @@ struct Int8DenseLayer {
   }
 };
 
-template <class Caps>
-class JepaInt8Model {
+// LatentT: std::int8_t (JepaInt8Model, the default) or std::int16_t
+// (JepaInt16LatentModel); the file's latent bits must match (else wrong_model_kind).
+template <class Caps, class LatentT>
+class JepaQuantModel {
  public:
   static constexpr ModelKind kKind = ModelKind::kJepaInt8;
-  using Latent = std::int8_t;
+  static constexpr int kLatentBits = 8 * static_cast<int>(sizeof(LatentT));
+  using Latent = LatentT;
 
   Error bind(const ModelView& v) {
     bound_ = false;
     if (v.kind != kKind) return Error::kWrongModelKind;
+    const std::int32_t* qp = v.tensor_i32(TensorId::kQParams);
+    if (qp == nullptr) return Error::kBadLayerTable;
+    if (qp[kQpLatentBits] != kLatentBits) return Error::kWrongModelKind;
     const ModelDims& d = v.dims;
     obs_ = static_cast<int>(d[kDimObs]);
     act_ = static_cast<int>(d[kDimAction]);
@@ -101,6 +107,7 @@ class JepaInt8Model {
     pred1_.np = norm_params(kQpPred1Eps);
     latent_ln_ = norm_params(kQpLatentLnEps);
     pred_ln_ = norm_params(kQpPredLnEps);
+    embed_max_ = qp_[kQpActivationBits] == 16 ? 32767 : 127;
     const auto bits = static_cast<std::uint32_t>(qp_[kQpLatentScaleBits]);
     std::memcpy(&latent_scale_, &bits, sizeof latent_scale_);
     bound_ = true;
@@ -114,26 +121,28 @@ class JepaInt8Model {
   // Real value of one latent step (for reporting distances; selection never uses it).
   float latent_scale() const { return latent_scale_; }
 
-  // z = e(o): one observation to its int8 latent.
-  void encode(const float* obs, std::int8_t* z) {
+  // z = e(o): one observation to its integer latent.
+  void encode(const float* obs, Latent* z) {
     to_input(obs, obs_, qp_[kQpObsMultiplier], qp_[kQpObsShift], a_);
     enc0_.apply_norm_silu(a_, kW, 1, b_, kW);
-    enc1_.apply(b_, kW, 1, a_, kW, -127, 127);
+    enc1_.apply(b_, kW, 1, a_, kW, -embed_max_, embed_max_);  // int16 with int16 activations
     proj0_.apply_norm_silu(a_, kW, 1, b_, kW);
     proj1_.apply(b_, kW, 1, a_, kW, -32767, 32767);
     q::layer_norm(a_, kW, 1, latent_, latent_ln_gamma_, latent_ln_beta_, latent_ln_, z, latent_);
   }
 
   // z_next[r] = f(z[r], a[r]) for r < n candidates (one dream step, batched).
-  void predict(int n, const std::int8_t* z, int ldz, const float* a, int lda, std::int8_t* z_next, int ldn) {
+  void predict(int n, const Latent* z, int ldz, const float* a, int lda, Latent* z_next, int ldn) {
     for (int r = 0; r < n; ++r)
       to_input(a + static_cast<long>(r) * lda, act_, qp_[kQpActMultiplier], qp_[kQpActShift], a_ + r * kW);
     act0_.apply_norm_silu(a_, kW, n, b_, kW);
     // [z; e_a] in a_: the action embedding after z, in its own step (the predictor's
     // weight columns for it are quantized against that step, docs/quantization.md).
-    act1_.apply(b_, kW, n, a_ + latent_, kW, -127, 127);
+    // With an int16 latent the action embedding is int16 too (one step scale for [z; e_a]).
+    constexpr std::int32_t kEmbedMax = kLatentBits == 16 ? 32767 : 127;
+    act1_.apply(b_, kW, n, a_ + latent_, kW, -kEmbedMax, kEmbedMax);
     for (int r = 0; r < n; ++r) {
-      const std::int8_t* zr = z + static_cast<long>(r) * ldz;
+      const Latent* zr = z + static_cast<long>(r) * ldz;
       std::int16_t* row = a_ + r * kW;
       for (int i = 0; i < latent_; ++i) row[i] = zr[i];
     }
@@ -143,7 +152,7 @@ class JepaInt8Model {
     const std::int32_t rm = qp_[kQpResidualMultiplier], rs = qp_[kQpResidualShift];
     for (int r = 0; r < n; ++r) {
       std::int16_t* row = b_ + r * kW;
-      const std::int8_t* zr = z + static_cast<long>(r) * ldz;
+      const Latent* zr = z + static_cast<long>(r) * ldz;
       for (int i = 0; i < latent_; ++i) {
         const std::int32_t v = row[i] + q::multiply_by_quantized_multiplier(zr[i], rm, rs);
         row[i] = static_cast<std::int16_t>(q::clamp_i32(v, -32767, 32767));  // pred(.) + z
@@ -183,11 +192,17 @@ class JepaInt8Model {
   const std::int32_t* pred_ln_beta_ = nullptr;
   q::NormParams latent_ln_, pred_ln_;
   float latent_scale_ = 0.0f;
+  std::int32_t embed_max_ = 127;
   int obs_ = 0, act_ = 0, latent_ = 0;
   bool bound_ = false;
   // Scratch activations for a batch of candidates, rows kW int16 apart.
   alignas(16) std::int16_t a_[kN * kW] = {};
   alignas(16) std::int16_t b_[kN * kW] = {};
 };
+
+template <class Caps>
+using JepaInt8Model = JepaQuantModel<Caps, std::int8_t>;
+template <class Caps>
+using JepaInt16LatentModel = JepaQuantModel<Caps, std::int16_t>;
 
 }  // namespace dc
