@@ -1,10 +1,12 @@
 // The JEPA world model quantized to int8 (model kind 4, docs/quantization.md): the same
 // network as JepaModel (SPEC section 2), integer-only inference. Weights int8 per output
-// channel, biases int32, activations int8 (int16 before the norms and at the float
-// inputs), RMSNorm / LayerNorm in fixed point, SiLU by table. The latent is int8 with one
-// step for every encode and every dream, so the matcher's integer L2 decides exactly.
+// channel, biases int32, activations int8 or int16 as the file says (int16 before the
+// norms and at the float inputs), RMSNorm / LayerNorm in fixed point, SiLU by table. The
+// latent is int8 (JepaInt8Model) or int16 (JepaInt16LatentModel) with one step for every
+// encode and every dream, so the matcher's integer L2 decides exactly.
 //
-// Interface of ExecutionCycle's models: bind / encode / predict / *_dim; Latent = int8.
+// Interface of ExecutionCycle's models: bind / encode / predict / *_dim; Latent = int8
+// or int16.
 // Observations and actions arrive as floats (board and policy) and are converted to
 // Q16.16 by their bit patterns (q::float_to_fixed): no float arithmetic past that point.
 #pragma once
