@@ -135,21 +135,52 @@ void linear_neon(const std::int8_t* W, const std::int32_t* bias, const std::int3
 #endif
 
 #if DC_Q_LINEAR_SSE2
+inline __m128i widen_weights(const std::int8_t* w) {
+  const __m128i w8 = _mm_loadl_epi64(reinterpret_cast<const __m128i*>(w));
+  return _mm_srai_epi16(_mm_unpacklo_epi8(w8, w8), 8);  // sign-extend int8 -> int16
+}
+
+// Four outputs share each activation load; their four partial-sum vectors are reduced
+// together by one 4 x 4 transpose.
 void linear_sse2(const std::int8_t* W, const std::int32_t* bias, const std::int32_t* requant, int out, int in,
                  const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy, std::int32_t lo, std::int32_t hi) {
   const int tail = in / 8 * 8;
   for (int r = 0; r < n; ++r) {
     const std::int16_t* x = X + static_cast<long>(r) * ldx;
     std::int16_t* y = Y + static_cast<long>(r) * ldy;
-    for (int o = 0; o < out; ++o) {
+    int o = 0;
+    for (; o + 3 < out; o += 4) {
+      const std::int8_t* w0 = W + static_cast<long>(o) * in;
+      const std::int8_t* w1 = w0 + in;
+      const std::int8_t* w2 = w1 + in;
+      const std::int8_t* w3 = w2 + in;
+      __m128i a0 = _mm_setzero_si128(), a1 = a0, a2 = a0, a3 = a0;
+      for (int i = 0; i < tail; i += 8) {
+        const __m128i xv = _mm_loadu_si128(reinterpret_cast<const __m128i*>(x + i));
+        a0 = _mm_add_epi32(a0, _mm_madd_epi16(widen_weights(w0 + i), xv));
+        a1 = _mm_add_epi32(a1, _mm_madd_epi16(widen_weights(w1 + i), xv));
+        a2 = _mm_add_epi32(a2, _mm_madd_epi16(widen_weights(w2 + i), xv));
+        a3 = _mm_add_epi32(a3, _mm_madd_epi16(widen_weights(w3 + i), xv));
+      }
+      const __m128i t0 = _mm_unpacklo_epi32(a0, a1), t1 = _mm_unpackhi_epi32(a0, a1);
+      const __m128i t2 = _mm_unpacklo_epi32(a2, a3), t3 = _mm_unpackhi_epi32(a2, a3);
+      const __m128i sum = _mm_add_epi32(_mm_add_epi32(_mm_unpacklo_epi64(t0, t2), _mm_unpackhi_epi64(t0, t2)),
+                                        _mm_add_epi32(_mm_unpacklo_epi64(t1, t3), _mm_unpackhi_epi64(t1, t3)));
+      alignas(16) std::int32_t acc[4];
+      _mm_store_si128(reinterpret_cast<__m128i*>(acc), sum);
+      for (int k = 0; k < 4; ++k) {
+        const std::int8_t* w = W + static_cast<long>(o + k) * in;
+        std::int32_t a = bias[o + k] + acc[k];
+        for (int i = tail; i < in; ++i) a += w[i] * x[i];
+        y[o + k] = requantize(a, requant + 2 * (o + k), lo, hi);
+      }
+    }
+    for (; o < out; ++o) {
       const std::int8_t* w = W + static_cast<long>(o) * in;
       __m128i acc = _mm_setzero_si128();
-      for (int i = 0; i < tail; i += 8) {
-        const __m128i w8 = _mm_loadl_epi64(reinterpret_cast<const __m128i*>(w + i));
-        const __m128i w16 = _mm_srai_epi16(_mm_unpacklo_epi8(w8, w8), 8);  // sign-extend int8 -> int16
-        const __m128i xv = _mm_loadu_si128(reinterpret_cast<const __m128i*>(x + i));
-        acc = _mm_add_epi32(acc, _mm_madd_epi16(w16, xv));
-      }
+      for (int i = 0; i < tail; i += 8)
+        acc = _mm_add_epi32(acc, _mm_madd_epi16(widen_weights(w + i),
+                                                _mm_loadu_si128(reinterpret_cast<const __m128i*>(x + i))));
       acc = _mm_add_epi32(acc, _mm_shuffle_epi32(acc, 0x4E));
       acc = _mm_add_epi32(acc, _mm_shuffle_epi32(acc, 0xB1));
       std::int32_t a = bias[o] + _mm_cvtsi128_si32(acc);
