@@ -1,6 +1,7 @@
 // The optimised twins of q::linear_reference(), chosen at compile time by what the
 // target always has: Cortex-M7 DSP (SMLAD, two 16-bit MACs per instruction), aarch64
-// NEON (widening 16-bit multiply-accumulate), x86-64 SSE2 (PMADDWD). Each gives the
+// NEON (widening 16-bit multiply-accumulate), x86-64 SSE2 (PMADDWD) and, where the CPU
+// reports it at run time, AVX2 (VPMADDWD on 16 lanes). Each gives the
 // reference's bits: integer sums are exact and associative, and the requantization is
 // the same routine (tests/core/test_quant.cpp compares them on every preset).
 // NEON's int8 dot product (SDOT) does not apply: the activations are int16.
@@ -14,7 +15,7 @@
 #include <arm_neon.h>
 #define DC_Q_LINEAR_NEON 1
 #elif defined(__SSE2__)
-#include <emmintrin.h>
+#include <immintrin.h>
 #define DC_Q_LINEAR_SSE2 1
 #endif
 
@@ -135,6 +136,8 @@ void linear_neon(const std::int8_t* W, const std::int32_t* bias, const std::int3
 #endif
 
 #if DC_Q_LINEAR_SSE2
+}  // namespace
+
 inline __m128i widen_weights(const std::int8_t* w) {
   const __m128i w8 = _mm_loadl_epi64(reinterpret_cast<const __m128i*>(w));
   return _mm_srai_epi16(_mm_unpacklo_epi8(w8, w8), 8);  // sign-extend int8 -> int16
@@ -189,6 +192,61 @@ void linear_sse2(const std::int8_t* W, const std::int32_t* bias, const std::int3
     }
   }
 }
+
+namespace {
+
+// AVX2 (x86-64-v3), chosen at run time: the build stays baseline x86-64, this one
+// function is compiled for AVX2 and used when the CPU reports it.
+__attribute__((target("avx2"))) void linear_avx2(const std::int8_t* W, const std::int32_t* bias,
+                                                 const std::int32_t* requant, int out, int in, const std::int16_t* X,
+                                                 int ldx, int n, std::int16_t* Y, int ldy, std::int32_t lo,
+                                                 std::int32_t hi) {
+  const int tail = in / 16 * 16;
+  for (int r = 0; r < n; ++r) {
+    const std::int16_t* x = X + static_cast<long>(r) * ldx;
+    std::int16_t* y = Y + static_cast<long>(r) * ldy;
+    int o = 0;
+    for (; o + 3 < out; o += 4) {
+      const std::int8_t* w0 = W + static_cast<long>(o) * in;
+      __m256i a0 = _mm256_setzero_si256(), a1 = a0, a2 = a0, a3 = a0;
+      for (int i = 0; i < tail; i += 16) {
+        const __m256i xv = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(x + i));
+        const std::int8_t* w = w0 + i;  // rows in apart
+        const __m256i v0 = _mm256_cvtepi8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(w)));
+        const __m256i v1 = _mm256_cvtepi8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(w + in)));
+        const __m256i v2 = _mm256_cvtepi8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(w + 2 * in)));
+        const __m256i v3 = _mm256_cvtepi8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(w + 3 * in)));
+        a0 = _mm256_add_epi32(a0, _mm256_madd_epi16(v0, xv));
+        a1 = _mm256_add_epi32(a1, _mm256_madd_epi16(v1, xv));
+        a2 = _mm256_add_epi32(a2, _mm256_madd_epi16(v2, xv));
+        a3 = _mm256_add_epi32(a3, _mm256_madd_epi16(v3, xv));
+      }
+      // Horizontal sums of the four accumulators at once.
+      const __m256i h01 = _mm256_hadd_epi32(a0, a1), h23 = _mm256_hadd_epi32(a2, a3);
+      const __m256i h = _mm256_hadd_epi32(h01, h23);
+      const __m128i sum = _mm_add_epi32(_mm256_castsi256_si128(h), _mm256_extracti128_si256(h, 1));
+      alignas(16) std::int32_t acc[4];
+      _mm_store_si128(reinterpret_cast<__m128i*>(acc), sum);
+      for (int k = 0; k < 4; ++k) {
+        const std::int8_t* w = w0 + static_cast<long>(k) * in;
+        std::int32_t a = bias[o + k] + acc[k];
+        for (int i = tail; i < in; ++i) a += w[i] * x[i];
+        y[o + k] = requantize(a, requant + 2 * (o + k), lo, hi);
+      }
+    }
+    for (; o < out; ++o) {
+      const std::int8_t* w = W + static_cast<long>(o) * in;
+      std::int32_t a = bias[o];
+      for (int i = 0; i < in; ++i) a += w[i] * x[i];
+      y[o] = requantize(a, requant + 2 * o, lo, hi);
+    }
+  }
+}
+
+bool cpu_has_avx2() {
+  static const bool has = __builtin_cpu_supports("avx2");
+  return has;
+}
 #endif
 
 }  // namespace
@@ -199,7 +257,7 @@ const char* linear_variant() {
 #elif DC_Q_LINEAR_NEON
   return "neon";
 #elif DC_Q_LINEAR_SSE2
-  return "sse2";
+  return cpu_has_avx2() ? "avx2" : "sse2";
 #else
   return "reference";
 #endif
@@ -217,7 +275,10 @@ void linear(const std::int8_t* W, const std::int32_t* bias, const std::int32_t* 
   linear_neon(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
   return;
 #elif DC_Q_LINEAR_SSE2
-  linear_sse2(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
+  if (cpu_has_avx2())
+    linear_avx2(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
+  else
+    linear_sse2(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
   return;
 #endif
   linear_reference(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);

@@ -133,9 +133,16 @@ TEST_CASE("int8 linear: the build's twin equals the reference; the reference is 
       }
       q::linear(w, b, rq, out, in, x, 96, n, y, 96, -32767, 32767);
       q::linear_reference(w, b, rq, out, in, x, 96, n, y_ref, 96, -32767, 32767);
+#if defined(__x86_64__)
+      static std::int16_t y_sse2[7 * 96];
+      q::linear_sse2(w, b, rq, out, in, x, 96, n, y_sse2, 96, -32767, 32767);
+#endif
       for (int r = 0; r < n; ++r)
         for (int o = 0; o < out; ++o) {
           REQUIRE(y[r * 96 + o] == y_ref[r * 96 + o]);
+#if defined(__x86_64__)
+          REQUIRE(y_sse2[r * 96 + o] == y_ref[r * 96 + o]);
+#endif
           double acc = b[o];
           for (int i = 0; i < in; ++i) acc += static_cast<double>(w[o * in + i]) * x[r * 96 + i];
           double want = acc * (rq[2 * o] / 2147483648.0) * std::ldexp(1.0, rq[2 * o + 1]);
