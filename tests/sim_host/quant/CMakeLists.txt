@@ -2,3 +2,8 @@
 # float-vs-int8 agreement on held-out demonstrations (tests/data, 5 + 3 episodes).
 dc_add_doctest(NAME sim_quantize SOURCES test_quantize.cpp LIBS dc_sim)
 target_compile_definitions(sim_quantize PRIVATE DC_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data")
+# The sanitizer build (Debug, unoptimised Eigen) runs the LeWM int8 case only: each case
+# costs about a minute there against seconds in Release.
+if(DC_SANITIZE)
+  target_compile_definitions(sim_quantize PRIVATE DC_QUANTIZE_TEST_ONE_CASE=1)
+endif()

@@ -55,8 +55,10 @@ void check_model(const char* wm, int latent_bits = 8, int activation_bits = 8, d
 }  // namespace
 
 TEST_CASE("quantize: LeWM") { check_model("lewm"); }
+#ifndef DC_QUANTIZE_TEST_ONE_CASE
 TEST_CASE("quantize: EB-JEPA") { check_model("ebjepa"); }
 TEST_CASE("quantize: LeWM, int16 latent and activations") { check_model("lewm", 16, 16, 0.85); }
+#endif
 
 TEST_CASE("quantize: refuses a model that is not a float JEPA") {
   const std::string models = std::string(DC_SHIPPED_MODELS_DIR) + "/so101_pick_insert/";
