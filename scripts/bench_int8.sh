@@ -4,7 +4,8 @@
 #     N = 1, 5, 10, 20, 30, float core vs int8 core, in one run;
 #  2. callgrind: instructions per int8 SO-101 tick (N = 10, chunk 30, d = 1) on this host,
 #     and the MACs per tick;
-#  3. the Cortex-M7 figures: scripts/m7_tick.sh.
+#  3. libtorch on the same model (when the host build has libtorch);
+#  4. the Cortex-M7 figures: scripts/m7_tick.sh.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 [ -f build/host/build.ninja ] || cmake --preset host > /dev/null
@@ -22,3 +23,11 @@ valgrind --tool=callgrind --callgrind-out-file="$out" --toggle-collect=int8_cont
 refs=$(grep refs "$out.log" | tr -d ',' | awk '{print $NF}')
 echo "instructions per tick: $(( refs / 300 )) (300 ticks, N = 10, chunk 30, d = 1)"
 rm -f "$out" "$out.log"
+
+echo
+echo "=== 3. libtorch, the same model"
+if cmake --build build/host --target dc_bench_torch -j2 > /dev/null 2>&1; then
+  build/host/sim_host/dc_bench_torch
+else
+  echo "(no libtorch in this build)"
+fi

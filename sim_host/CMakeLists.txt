@@ -61,5 +61,10 @@ target_link_libraries(dreamchunk PRIVATE dc_sim CLI11::CLI11 dc_servo_emu_comman
 if(DC_WITH_TORCH AND Torch_FOUND)
   add_subdirectory(train)
   target_link_libraries(dreamchunk PRIVATE dc_train)
+  if(DC_BUILD_BENCH)
+    # The same model in libtorch, beside dc_bench_int8 (scripts/bench_int8.sh).
+    add_executable(dc_bench_torch bench/bench_torch.cpp)
+    target_link_libraries(dc_bench_torch PRIVATE dc_train)
+  endif()
   target_compile_definitions(dreamchunk PRIVATE DC_HAVE_TORCH=1)
 endif()
