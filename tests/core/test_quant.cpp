@@ -311,6 +311,10 @@ TEST_CASE("int8 model file: one named error per bad quantization value") {
   reseal(g_file, n);
   CHECK(parse(n) == Error::kBadQuantParams);
   n = make_model();
+  put_i32(g_file + qp + 4 * kQpLatentBits, 4);
+  reseal(g_file, n);
+  CHECK(parse(n) == Error::kBadQuantParams);
+  n = make_model();
   const std::int16_t too_big = 127 * 128 + 1;
   std::memcpy(g_file + lut + 2 * 100, &too_big, 2);
   reseal(g_file, n);
@@ -330,6 +334,25 @@ TEST_CASE("int8 model file: one named error per bad quantization value") {
   std::memcpy(g_file + 32 + 4 * kDimObs, &big, 4);
   reseal(g_file, n);
   CHECK(parse(n) == Error::kBadDimensions);
+  // int16 activations or an int16 latent are int16 inputs of the next Linear: its input
+  // must stay <= 516. A wide seeded model (hidden 520) parses with int8 activations only.
+  alignas(16) static std::uint8_t wide[256 * 1024];
+  const ModelDims wd = test::jepa_dims(12, 3, 520, 16, 16, 16, 16, 32);
+  const std::size_t wn = test::make_int8_seeded_model(wd, 5, wide, sizeof wide);
+  REQUIRE(wn > 0);
+  ModelView wv;
+  CHECK(parse_model(ByteSpan{wide, wn}, &wv) == Error::kOk);
+  ModelView qv;
+  REQUIRE(parse_model(ByteSpan{wide, wn}, &qv) == Error::kOk);
+  const std::size_t wqp = static_cast<std::size_t>(reinterpret_cast<const std::uint8_t*>(qv.tensor_i32(TensorId::kQParams)) - wide);
+  put_i32(wide + wqp + 4 * kQpActivationBits, 16);
+  reseal(wide, wn);
+  CHECK(parse_model(ByteSpan{wide, wn}, &wv) == Error::kBadDimensions);
+  // latent + action embedding 512 + 16 > 516 with an int16 latent.
+  const ModelDims ld = test::jepa_dims(12, 3, 32, 16, 512, 16, 16, 32);
+  const std::size_t ln = test::make_int8_seeded_model(ld, 5, wide, sizeof wide, 16);
+  REQUIRE(ln > 0);
+  CHECK(parse_model(ByteSpan{wide, ln}, &wv) == Error::kBadDimensions);
 }
 
 // The golden run: a seeded int8 model, integer-derived inputs and an integer plant, the
