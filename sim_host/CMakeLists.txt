@@ -36,6 +36,8 @@ add_library(dc_sim STATIC
   run/eval.cpp
   run/demo.cpp
   train/export.cpp  # torch-free: model files are read by eval too
+  quant/quantize.cpp
+  quant/m7_record.cpp
 )
 target_include_directories(dc_sim PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(dc_sim PUBLIC dc_core dc_hal dc_boards dc_firmware dc_sim_servo dc_sim_panda mujoco::mujoco
@@ -45,6 +47,13 @@ target_compile_definitions(dc_sim PUBLIC DC_MODELS_DIR="${CMAKE_CURRENT_SOURCE_D
 
 add_subdirectory(servo_emu)
 
+if(DC_BUILD_BENCH)
+  # Float vs int8 world model (the shipped LeWM, quantized in process).
+  add_executable(dc_bench_int8 bench/bench_int8.cpp)
+  target_link_libraries(dc_bench_int8 PRIVATE dc_sim benchmark::benchmark)
+  target_compile_definitions(dc_bench_int8 PRIVATE DC_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data")
+endif()
+
 add_executable(dreamchunk cli/main.cpp)
 target_link_libraries(dreamchunk PRIVATE dc_sim CLI11::CLI11 dc_servo_emu_command)
 
@@ -53,5 +62,10 @@ target_link_libraries(dreamchunk PRIVATE dc_sim CLI11::CLI11 dc_servo_emu_comman
 if(DC_WITH_TORCH AND Torch_FOUND)
   add_subdirectory(train)
   target_link_libraries(dreamchunk PRIVATE dc_train)
+  if(DC_BUILD_BENCH)
+    # The same model in libtorch, beside dc_bench_int8 (scripts/bench_int8.sh).
+    add_executable(dc_bench_torch bench/bench_torch.cpp)
+    target_link_libraries(dc_bench_torch PRIVATE dc_train)
+  endif()
   target_compile_definitions(dreamchunk PRIVATE DC_HAVE_TORCH=1)
 endif()

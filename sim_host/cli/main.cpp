@@ -2,6 +2,8 @@
 //   dreamchunk tasks                       list the simulated tasks
 //   dreamchunk sim --task T --policy P ... run episodes, report success (--json)
 //   dreamchunk collect --task T ...        record expert demonstrations
+//   dreamchunk quantize --in F --calib D --out Q   int8 world model (docs/quantization.md)
+//   dreamchunk m7-record --int8 Q --demos D --out R  recording for the Cortex-M7 tick image
 #include <algorithm>
 #include <atomic>
 #include <chrono>
@@ -19,6 +21,8 @@
 #include "run/episode.hpp"
 #include "run/demo.hpp"
 #include "train/export.hpp"
+#include "quant/m7_record.hpp"
+#include "quant/quantize.hpp"
 #include "run/eval.hpp"
 #include "run/plots.hpp"
 #include "run/progress.hpp"
@@ -248,6 +252,7 @@ int main(int argc, char** argv) {
   ev->add_option("--seed", ec.seed, "Seed; same seed, same result")->capture_default_str();
   ev->add_option("--jobs", ec.jobs, "Worker threads (results do not depend on it)")->capture_default_str()->check(CLI::PositiveNumber);
   ev->add_flag("--json", ev_json, "Print one JSON object");
+  ev->add_flag("--int8", ec.int8, "Run the int8 world model given by --wm-file (dreamchunk quantize)");
   ev->callback([&]() {
     if (!known_task(ev_task)) throw CLI::ValidationError("--task", "unknown task " + ev_task);
     if (!parse_eval_method(ev_method, &ec.method)) throw CLI::ValidationError("--method", "naive | dreamchunk | random-switch");
@@ -276,6 +281,7 @@ int main(int argc, char** argv) {
     out["backlash_deg"] = ec.stochasticity.backlash_deg;
     out["perturbation"] = ec.stochasticity.perturbation;
     out["wm"] = wm_label;
+    out["int8"] = ec.int8;
     out["policy_file"] = ec.policy_file;
     out["episodes"] = r.episodes;
     out["seed"] = ec.seed;
@@ -313,17 +319,98 @@ int main(int argc, char** argv) {
       std::fprintf(stderr, "dreamchunk info: %s\n", error.c_str());
       throw CLI::RuntimeError(1);
     }
-    const char* kinds[] = {"?", "jepa", "rssm", "flow_policy"};
+    const char* kinds[] = {"?", "jepa", "rssm", "flow_policy", "jepa_int8"};
     const auto k = static_cast<int>(m.view.kind);
-    std::printf("%s: %zu bytes, kind %s, %d tensors, CRC ok\n", info_file.c_str(), m.size, k >= 1 && k <= 3 ? kinds[k] : "?",
+    std::printf("%s: %zu bytes, kind %s, %d tensors, CRC ok\n", info_file.c_str(), m.size, k >= 1 && k <= 4 ? kinds[k] : "?",
                 m.view.tensor_count);
     const char* dims[] = {"obs", "action", "hidden", "embed", "latent", "action_hidden", "action_embed", "pred_hidden",
-                          "deter", "stoch_cats", "stoch_classes", "blocks", "chunk", "time_features", "", ""};
+                          "deter", "stoch_cats", "stoch_classes", "blocks", "chunk", "time_features", "relative", ""};
     std::printf("dims:");
     for (int i = 0; i < dc::kDimCount; ++i)
       if (m.view.dims[i] != 0) std::printf(" %s=%u", dims[i], m.view.dims[i]);
     std::printf("\n");
     if (m.view.metadata != nullptr) std::printf("metadata: %.*s\n", static_cast<int>(m.view.metadata_size), m.view.metadata);
+  });
+
+  // quantize
+  CLI::App* qz = app.add_subcommand("quantize", "Quantize a float JEPA world model to int8, calibrated on demonstrations");
+  std::string qz_in, qz_calib, qz_out, qz_heldout;
+  std::string qz_policy = std::string(DC_SHIPPED_MODELS_DIR) + "/so101_pick_insert/policy.dcm";
+  int qz_candidates = 10;
+  dc::quant::QuantizeOptions qz_opt;
+  qz->add_option("--in", qz_in, "Float JEPA model file (kind 1)")->required();
+  qz->add_option("--calib", qz_calib, "Calibration demonstrations (dreamchunk collect)")->required();
+  qz->add_option("--out", qz_out, "int8 model file to write (kind 4)")->required();
+  qz->add_option("--heldout", qz_heldout, "Held-out demonstrations: measure float vs int8 selection agreement");
+  qz->add_option("--policy", qz_policy, "Flow policy that samples the candidates of the agreement check")
+      ->capture_default_str();
+  qz->add_option("--latent-headroom", qz_opt.latent_headroom, "Latent step = headroom x max |z| / 127")
+      ->capture_default_str()->check(CLI::Range(0.05, 4.0));
+  qz->add_option("--activation-bits", qz_opt.activation_bits, "Hidden activations: 8 or 16 (the latent stays int8)")
+      ->capture_default_str()->check(CLI::IsMember({8, 16}));
+  qz->add_option("--latent-bits", qz_opt.latent_bits, "Latent (pools, matcher) and action embedding: 8 or 16")
+      ->capture_default_str()->check(CLI::IsMember({8, 16}));
+  qz->add_option("--candidates", qz_candidates, "N of the agreement check")->capture_default_str()->check(CLI::Range(1, 32));
+  qz->callback([&]() {
+    auto fail = [](const std::string& what) {
+      std::fprintf(stderr, "dreamchunk quantize: %s\n", what.c_str());
+      throw CLI::RuntimeError(1);
+    };
+    dc::train::LoadedModel fm, qm, pm;
+    DemoSet calib;
+    std::string error;
+    if (!dc::train::load_model_file(qz_in, &fm, &error)) fail(qz_in + ": " + error);
+    if (!read_demos(qz_calib, &calib, &error)) fail(qz_calib + ": " + error);
+    nlohmann::json meta = {{"quantized_from", qz_in}, {"calibration", qz_calib}, {"calibration_steps", calib.observations.size() / static_cast<std::size_t>(std::max(1, calib.obs_dim))}};
+    std::vector<std::uint8_t> bytes;
+    dc::quant::QuantizeReport rep;
+    if (!dc::quant::quantize_jepa(fm.view, calib, qz_opt, meta.dump(), &bytes, &rep, &error)) fail(error);
+    FILE* f = std::fopen(qz_out.c_str(), "wb");
+    if (f == nullptr || std::fwrite(bytes.data(), 1, bytes.size(), f) != bytes.size() || std::fclose(f) != 0) fail("cannot write " + qz_out);
+    if (!dc::train::load_model_file(qz_out, &qm, &error)) fail(qz_out + " does not load back: " + error);
+    std::printf("%s: %zu bytes (float model %zu bytes), latent step %.6g, %zu encode + %zu dream calibration samples, %d saturated multipliers\n",
+                qz_out.c_str(), bytes.size(), fm.size, rep.latent_scale, rep.encode_samples, rep.predict_samples,
+                rep.saturated_multipliers);
+    if (!qz_heldout.empty()) {
+      DemoSet held;
+      if (!read_demos(qz_heldout, &held, &error)) fail(qz_heldout + ": " + error);
+      if (!dc::train::load_model_file(qz_policy, &pm, &error)) fail(qz_policy + ": " + error);
+      dc::quant::AgreementReport ar;
+      if (!dc::quant::measure_agreement(fm.view, qm.view, pm.view, held, qz_candidates, 1, &ar, &error)) fail(error);
+      std::printf("held-out agreement (N = %d): %zu of %zu ticks choose the same candidate (%.2f %%); "
+                  "float with its latents on the latent grid %.2f %%; clear-margin ticks %zu of %zu (%.2f %%); latent relative error: encode %.4f, dreams %.4f (1 step %.4f, %d steps %.4f)\n",
+                  qz_candidates, ar.agreeing, ar.ticks, 100.0 * static_cast<double>(ar.agreeing) / static_cast<double>(std::max<std::size_t>(ar.ticks, 1)),
+                  100.0 * static_cast<double>(ar.grid_agreeing) / static_cast<double>(std::max<std::size_t>(ar.ticks, 1)),
+                  ar.clear_agreeing, ar.clear_ticks,
+                  100.0 * static_cast<double>(ar.clear_agreeing) / static_cast<double>(std::max<std::size_t>(ar.clear_ticks, 1)),
+                  ar.encode_rel_error, ar.dream_rel_error, ar.dream_rel_error_first, ar.chunk - 1, ar.dream_rel_error_last);
+    }
+  });
+
+  // m7-record
+  CLI::App* m7 = app.add_subcommand("m7-record", "Record observations and policy chunks for the Cortex-M7 tick image (scripts/m7_tick.sh)");
+  std::string m7_int8, m7_demos, m7_out;
+  std::string m7_policy = std::string(DC_SHIPPED_MODELS_DIR) + "/so101_pick_insert/policy.dcm";
+  dc::quant::RecordOptions m7_opt;
+  m7->add_option("--int8", m7_int8, "int8 world model (dreamchunk quantize)")->required();
+  m7->add_option("--demos", m7_demos, "Demonstrations whose observations are replayed")->required();
+  m7->add_option("--out", m7_out, "Recording to write")->required();
+  m7->add_option("--policy", m7_policy, "Flow policy that samples each cycle's chunks")->capture_default_str();
+  m7->add_option("--ticks", m7_opt.ticks, "Control ticks")->capture_default_str()->check(CLI::PositiveNumber);
+  m7->add_option("--candidates", m7_opt.candidates, "N")->capture_default_str()->check(CLI::Range(1, 32));
+  m7->callback([&]() {
+    dc::train::LoadedModel qm, pm;
+    DemoSet demos;
+    std::string error;
+    std::uint32_t hash = 0;
+    if (!dc::train::load_model_file(m7_int8, &qm, &error) || !dc::train::load_model_file(m7_policy, &pm, &error) ||
+        !read_demos(m7_demos, &demos, &error) ||
+        !dc::quant::write_tick_recording(qm.view, pm.view, demos, m7_opt, m7_out, &hash, &error)) {
+      std::fprintf(stderr, "dreamchunk m7-record: %s\n", error.c_str());
+      throw CLI::RuntimeError(1);
+    }
+    std::printf("%s: %d ticks, N = %d, host replay hash 0x%08x\n", m7_out.c_str(), m7_opt.ticks, m7_opt.candidates,
+                static_cast<unsigned>(hash));
   });
 
   // demo (the README's first command)

@@ -29,4 +29,14 @@ struct MatchResult {
 MatchResult match_latent(const float* z, const float* column, int ld, int n, int dim,
                          Selection selection, Pcg32& rng);
 
+// The int8 latents of the quantized model: the L2 choice is decided on the exact int32
+// squared distance (ties to the lowest index), so it is the same on every target.
+// Distances are reported in latent steps (sqrt of the integer); kNearestCos compares
+// integer dot products through a float cosine.
+MatchResult match_latent(const std::int8_t* z, const std::int8_t* column, int ld, int n, int dim,
+                         Selection selection, Pcg32& rng);
+// The same on int16 latents (JepaInt16LatentModel), squared distances in int64.
+MatchResult match_latent(const std::int16_t* z, const std::int16_t* column, int ld, int n, int dim,
+                         Selection selection, Pcg32& rng);
+
 }  // namespace dc
