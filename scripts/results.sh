@@ -3,7 +3,8 @@
 # sigma = 0.2, 1 deg backlash, d = 1, the task's execution horizon, seed 1: naive open
 # loop, Random Switch and DREAM-Chunk (LeWM) at N = 5, 10, 20, then DREAM-Chunk with each
 # other shipped world model. Writes build/results/TASK[-WM]/{results.json,results.md,
-# success_vs_n.png} and build/results/results.md (all tables, claims checked).
+# success_vs_n.png}, build/results/TASK.md and build/results/results.md (the tables of
+# every task run so far, claims checked).
 # Usage: scripts/results.sh [EPISODES (default 500)] [TASK...]
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -17,26 +18,30 @@ cmake --build --preset host --target dreamchunk
 bin=build/host/sim_host/dreamchunk
 out=build/results
 mkdir -p "$out"
-summary=$out/results.md
-{
-  echo "Produced by \`scripts/results.sh $episodes ${tasks[*]}\` ($episodes episodes per setting, sigma 0.2, 1 deg backlash, d = 1, seed 1)."
-  echo
-} > "$summary"
 for task in "${tasks[@]}"; do
   if [ ! -f "models/$task/policy.dcm" ] || [ ! -f "models/$task/lewm.dcm" ]; then
-    echo "results: no shipped policy + LeWM for $task (scripts/train_models.sh $task): skipped" | tee -a "$summary"
+    echo "results: no shipped policy + LeWM for $task (scripts/train_models.sh $task): skipped"
     continue
   fi
   start=$(date +%s)
+  md=$out/$task.md
+  echo "\`scripts/results.sh $episodes $task\`: $episodes episodes per setting, sigma 0.2, 1 deg backlash, d = 1, seed 1" > "$md.tmp"
+  echo >> "$md.tmp"
   "$bin" demo --task "$task" --episodes "$episodes" --out "$out/$task"
-  cat "$out/$task/results.md" >> "$summary"
-  echo >> "$summary"
+  cat "$out/$task/results.md" >> "$md.tmp"
   for wm in ebjepa rssm; do
     [ -f "models/$task/$wm.dcm" ] || continue
     "$bin" demo --task "$task" --wm "$wm" --no-baselines --episodes "$episodes" --out "$out/$task-$wm"
-    cat "$out/$task-$wm/results.md" >> "$summary"
-    echo >> "$summary"
+    echo >> "$md.tmp"
+    cat "$out/$task-$wm/results.md" >> "$md.tmp"
   done
+  mv "$md.tmp" "$md"
   echo "results: $task took $(( $(date +%s) - start )) s"
+done
+# All tasks' tables so far (a run per task adds to the others').
+summary=$out/results.md
+: > "$summary"
+for task in so101_usb_insert so101_catch_rolling so101_pick_insert panda_insert_perturbed; do
+  [ -f "$out/$task.md" ] && { cat "$out/$task.md"; echo; } >> "$summary"
 done
 echo "tables: $summary"

@@ -2,6 +2,7 @@
 # Produces the shipped models of a task under models/TASK/ (policy.dcm and the world
 # models), from demonstrations collected here: the command behind every file in models/.
 # Usage: scripts/train_models.sh TASK [WM...]     (WM: lewm ebjepa rssm; default lewm)
+# All shipped: scripts/train_models.sh TASK lewm ebjepa rssm, for each of the four tasks.
 # Same machine, same commands, same files (one libtorch thread, one OpenBLAS thread).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -21,10 +22,23 @@ mkdir -p "$out" "$work"
 # the demonstrations hold recoveries (paper Fig. 4); failed episodes are dropped by the
 # policy trainer.
 "$bin" collect --task "$task" --episodes 150 --sigma-e 0.2 --backlash-deg 1 --seed 7 --out "$work/demos.bin"
-"$bin" train policy --demos "$work/demos.bin" --out "$out/policy.dcm" --steps 15000 --hidden 512 --seed 1 \
+# The policy: 512 wide for the demo's task (measured better than 384: docs/learning.md), 384
+# for the others, within the 20 MB budget of models/.
+hidden=384
+[ "$task" = so101_pick_insert ] && hidden=512
+"$bin" train policy --demos "$work/demos.bin" --out "$out/policy.dcm" --steps 15000 --hidden "$hidden" --seed 1 \
   --csv "$out/policy.loss.csv" --png "$work/policy.loss.png"
+# LeWM, the default world model: the 8-step rollout loss (docs/world-models.md: its dreams
+# stay closer to the real encodings, and DREAM-Chunk gains from N = 5 to 20 with it). The
+# ablations EB-JEPA and RSSM at half width, within the 20 MB budget of models/.
 for wm in "${wms[@]}"; do
-  "$bin" train wm --kind "$wm" --demos "$work/demos.bin" --out "$out/$wm.dcm" --steps 2000 --seed 1 \
+  case $wm in
+    lewm) args=(--steps 1000 --rollout 8) ;;
+    ebjepa) args=(--steps 2000 --hidden 128 --embed 64 --latent 64 --action-hidden 64 --action-embed 64 --pred-hidden 128) ;;
+    rssm) args=(--steps 2000 --hidden 128 --embed 64 --deter 64 --cats 8 --classes 16 --blocks 4) ;;
+    *) echo "unknown world model $wm" >&2; exit 2 ;;
+  esac
+  "$bin" train wm --kind "$wm" --demos "$work/demos.bin" --out "$out/$wm.dcm" "${args[@]}" --seed 1 \
     --csv "$out/$wm.loss.csv" --png "$work/$wm.loss.png"
 done
 ls -l "$out"
