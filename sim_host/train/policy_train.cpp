@@ -187,8 +187,8 @@ bool train_policy(const sim::DemoSet& demos, const PolicyTrainConfig& cfg, const
   std::vector<float> om, os, am, as;
   stats(demos.observations, demos.obs_dim, &om, &os);
   const int relative = cfg.relative_dims < 0 ? demos.action_dim - 1 : cfg.relative_dims;
-  if (relative > demos.action_dim || relative > demos.obs_dim) {
-    *error = "--relative-dims larger than the action or observation size";
+  if (relative < 0 || relative > demos.action_dim || relative > demos.obs_dim) {
+    *error = "--relative-dims must be -1 or 0 .. min(action, observation size)";
     return false;
   }
   // Absolute actions: the statistics of the recorded actions; relative: of the targets.
