@@ -209,6 +209,25 @@ void check_equivalence(const WmConfig& cfg) {
   std::remove(path.c_str());
 }
 
+// The loss-curve CSV back as rows of numbers (step, terms...), the header skipped.
+std::vector<std::vector<double>> read_loss_csv(const std::string& path) {
+  std::ifstream f(path);
+  std::string line;
+  std::getline(f, line);
+  std::vector<std::vector<double>> table;
+  while (std::getline(f, line)) {
+    std::vector<double> row;
+    std::size_t p = 0;
+    while (p <= line.size()) {
+      const std::size_t q = std::min(line.find(',', p), line.size());
+      row.push_back(std::stod(line.substr(p, q - p)));
+      p = q + 1;
+    }
+    table.push_back(row);
+  }
+  return table;
+}
+
 }  // namespace
 
 TEST_CASE("wm: the core's float models reproduce the exported torch models (encode, step, 10-step dream)") {
@@ -275,21 +294,7 @@ TEST_CASE("wm: the training loss falls for every kind (300 steps on a synthetic 
     const std::size_t val_loss = rep.terms.size() / 2;
     std::vector<double> first, last;
     {
-      // Re-read the CSV: rows of step, terms...
-      std::ifstream f(c.csv);
-      std::string line;
-      std::getline(f, line);
-      std::vector<std::vector<double>> table;
-      while (std::getline(f, line)) {
-        std::vector<double> row;
-        std::size_t p = 0;
-        while (p <= line.size()) {
-          const std::size_t q = std::min(line.find(',', p), line.size());
-          row.push_back(std::stod(line.substr(p, q - p)));
-          p = q + 1;
-        }
-        table.push_back(row);
-      }
+      const std::vector<std::vector<double>> table = read_loss_csv(c.csv);
       REQUIRE(table.size() == 30);
       for (int i = 0; i < 5; ++i) first.push_back(table[static_cast<std::size_t>(i)][1]);
       for (int i = 25; i < 30; ++i) last.push_back(table[static_cast<std::size_t>(i)][1]);
@@ -372,18 +377,8 @@ TEST_CASE("wm: frozen policy encoder: the loss falls, the encoder stays the poli
   // The loss falls (CSV rows every 10 steps: the first and last 5 rows) and the dreams beat
   // "no motion".
   {
-    std::ifstream f(c.csv);
-    std::string line;
-    std::getline(f, line);
     std::vector<double> loss, val;
-    while (std::getline(f, line)) {
-      std::vector<double> row;
-      std::size_t p = 0;
-      while (p <= line.size()) {
-        const std::size_t q = std::min(line.find(',', p), line.size());
-        row.push_back(std::stod(line.substr(p, q - p)));
-        p = q + 1;
-      }
+    for (const std::vector<double>& row : read_loss_csv(c.csv)) {
       loss.push_back(row[1]);
       val.push_back(row[1 + rep.terms.size() / 2]);
     }
