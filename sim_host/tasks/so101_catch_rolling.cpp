@@ -22,7 +22,6 @@
 #include <memory>
 
 #include "experts/so101_cartesian.hpp"
-#include "experts/so101_kinematics.hpp"
 #include "experts/step_towards.hpp"
 #include "tasks/so101_tasks.hpp"
 
@@ -40,7 +39,6 @@ constexpr double kOutOfReach = 0.32;    // m from the base: the arm cannot get t
 constexpr double kBumpRate = 0.25;      // per control period while rolling
 constexpr double kBumpYaw = 0.15;       // rad rms heading change per bump
 constexpr double kBumpSpeed = 0.10;     // relative speed change rms per bump
-double kHome[4] = {0.0, 0.0, 0.0, 0.0};  // set once from the kinematics (see CatchRolling)
 
 TaskSpec catch_rolling_spec() {
   return so101_spec("so101_catch_rolling", 360 /* 12 s */, "q[6] rad (encoders); ball x,y,z m (no velocity); basket x,y m");
@@ -58,23 +56,10 @@ class CatchRolling final : public So101Task {
     mocap_ = m->body_mocapid[basket_body_];
     table_geom_ = mj_name2id(m, mjOBJ_GEOM, "table");
     ball_geom_ = mj_name2id(m, mjOBJ_GEOM, "ball");
-    So101Kinematics kin(model);
-    const double target[3] = {0.20, 0.0, 0.07};
-    const double seed[6] = {0.0, 0.2, 0.2, 1.1, 0.0487, 0.0};
-    double q[6];
-    kin.solve(target, seed, q);
-    for (int i = 0; i < 4; ++i) kHome[i] = q[i];
   }
   CatchRolling(const CatchRolling&) = default;
 
  protected:
-  void home_pose(double* q) const override {
-    // Tool pointing down 7 cm above the table, 20 cm in front of the base, jaw at 0
-    // (the expert opens it wide at once).
-    const double home[6] = {kHome[0], kHome[1], kHome[2], kHome[3], 0.0487, 0.0};
-    for (int i = 0; i < 6; ++i) q[i] = home[i];
-  }
-
   void randomize(Gaussian& rng, const Stochasticity& st) override {
     mjData* d = plant().data();
     const double side = rng.uniform(0.0, 1.0) < 0.5 ? 1.0 : -1.0;  // the ball comes from +y or -y

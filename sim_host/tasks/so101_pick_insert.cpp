@@ -15,7 +15,6 @@
 #include <memory>
 
 #include "experts/so101_cartesian.hpp"
-#include "experts/so101_kinematics.hpp"
 #include "experts/step_towards.hpp"
 #include "tasks/mocap_push.hpp"
 #include "tasks/so101_tasks.hpp"
@@ -29,7 +28,6 @@ constexpr double kBlockHalf[3] = {0.01, 0.01, 0.02};
 constexpr double kHoleHalf = 0.0115;   // inner half width: 1.5 mm clearance per side
 constexpr double kFixtureTop = 0.025;  // opening height
 constexpr double kInsertedBottom = kFixtureTop - 0.015;
-double kHome[4] = {0.0, 0.0, 0.0, 0.0};  // set once from the kinematics (see PickInsert)
 
 // World z of the block's long axis: 1 upright, 0 lying on a side.
 double block_uprightness(const double* q) { return 1.0 - 2.0 * (q[1] * q[1] + q[2] * q[2]); }
@@ -49,23 +47,10 @@ class PickInsert final : public So101Task {
     block_qpos_ = m->jnt_qposadr[j];
     mocap_ = m->body_mocapid[fixture_body_];
     jaw_ = joint_id(m, "gripper");
-    So101Kinematics kin(model);
-    const double target[3] = {0.20, 0.0, 0.07};
-    const double seed[6] = {0.0, 0.2, 0.2, 1.1, 0.0487, 0.0};
-    double q[6];
-    kin.solve(target, seed, q);
-    for (int i = 0; i < 4; ++i) kHome[i] = q[i];
   }
   PickInsert(const PickInsert&) = default;
 
  protected:
-  void home_pose(double* q) const override {
-    // Tool pointing down 12 cm above the table, 20 cm in front of the base (IK offline:
-    // So101Kinematics::solve from a folded seed), jaw half open.
-    const double home[6] = {kHome[0], kHome[1], kHome[2], kHome[3], 0.0487, 0.0};
-    for (int i = 0; i < 6; ++i) q[i] = home[i];
-  }
-
   void randomize(Gaussian& rng, const Stochasticity& st) override {
     mjData* d = plant().data();
     const double bx = rng.uniform(0.15, 0.22), by = rng.uniform(-0.10, -0.04), byaw = rng.uniform(-0.5, 0.5);

@@ -1,6 +1,9 @@
 #include "tasks/so101_task.hpp"
 
 #include <cmath>
+#include <cstring>
+
+#include "experts/so101_kinematics.hpp"
 
 namespace dc {
 namespace sim {
@@ -39,13 +42,21 @@ boards::so101::Calibration sim_calibration(const mjModel* m) {
 
 So101Task::So101Task(TaskSpec spec, MjModelPtr model, int feature_count)
     : spec_(std::move(spec)),
-      plant_(std::move(model), So101Plant::servo_config()),
+      plant_(model, So101Plant::servo_config()),
       bus_(&plant_),
       sensor_(this, feature_count),
       board_(bus_, &sensor_, sim_calibration(plant_.model())),
       loop_(board_, forward_, kJoints) {
   spec_.obs_dim = kJoints + feature_count;
   spec_.action_dim = kJoints;
+  So101Kinematics kin(std::move(model));
+  const double target[3] = {0.20, 0.0, 0.07};
+  const double seed[kJoints] = {0.0, 0.2, 0.2, 1.1, 0.0487, 0.0};
+  double q[kJoints];
+  kin.solve(target, seed, q);
+  for (int i = 0; i < 4; ++i) home_[i] = q[i];
+  home_[4] = 0.0487;  // wrist roll
+  home_[5] = 0.0;     // jaw
 }
 
 So101Task::So101Task(const So101Task& other)
@@ -60,10 +71,7 @@ So101Task::So101Task(const So101Task& other)
       board_(bus_, &sensor_, other.board_.calibration()),
       loop_(board_, forward_, kJoints) {
   bus_.copy_noise_state(other.bus_);
-}
-
-void So101Task::home_pose(double* q) const {
-  for (int i = 0; i < kJoints; ++i) q[i] = 0.0;
+  std::memcpy(home_, other.home_, sizeof home_);
 }
 
 void So101Task::reset(std::uint64_t seed, const Stochasticity& stochasticity) {
@@ -71,10 +79,8 @@ void So101Task::reset(std::uint64_t seed, const Stochasticity& stochasticity) {
   rng_.reseed(seed);
   ticks_ = 0;
   mj_resetData(plant_.model(), plant_.data());
-  double q[kJoints];
-  home_pose(q);
   plant_.set_backlash(stochasticity.backlash_deg * 3.14159265358979323846 / 180.0);
-  plant_.reset_arm(q);
+  plant_.reset_arm(home_);
   randomize(rng_, stochasticity);
   mj_forward(plant_.model(), plant_.data());
   double scale[kJoints];

@@ -50,9 +50,6 @@ class So101Task : public SimTask {
   virtual void forget_future() {}
   // The point the end effector is heading for, for the path plot (world frame).
   virtual void plot_target(double* xyz) const = 0;
-  // The home pose every episode starts from.
-  virtual void home_pose(double* q) const;
-
   TaskSpec spec_;
   Gaussian rng_;             // the task's randomness (scene, perturbations)
   Stochasticity stochasticity_;
@@ -68,6 +65,10 @@ class So101Task : public SimTask {
     int n_;
   };
 
+  // The home pose every episode starts from: tool pointing down, its site 7 cm above the
+  // table and 20 cm in front of the base (IK from a folded seed), wrist roll 0, jaw half
+  // open; the same for every SO-101 task.
+  double home_[kJoints] = {};
   So101Plant plant_;
   SimServoBus bus_;
   Sensor sensor_;

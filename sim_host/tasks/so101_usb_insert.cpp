@@ -30,7 +30,6 @@
 #include <memory>
 
 #include "experts/so101_cartesian.hpp"
-#include "experts/so101_kinematics.hpp"
 #include "experts/step_towards.hpp"
 #include "tasks/mocap_push.hpp"
 #include "tasks/so101_tasks.hpp"
@@ -49,7 +48,6 @@ constexpr double kHoleHalf[2] = {0.00295, 0.0067};  // hole half sizes, hub-loca
 constexpr double kSeatedTol = 0.0025;      // success: tip within 2.5 mm of seated
 constexpr double kLatchTravel = 0.002;     // the latch acts in the last 2 mm
 constexpr double kLatchForce = 10.0;       // N, USB 2.0 minimum extraction force
-double kHome[4] = {0.0, 0.0, 0.0, 0.0};    // set once from the kinematics (see UsbInsert)
 
 TaskSpec usb_insert_spec() {
   return so101_spec("so101_usb_insert", 450 /* 15 s */, "q[6] rad (encoders); plug tip x,y,z m, plug yaw mod 180 deg rad; port B x,y m, opening z m, port B yaw mod 180 deg rad");
@@ -63,12 +61,6 @@ class UsbInsert final : public So101Task {
     hub_body_ = body_id(m, "hub");
     plug_qpos_ = m->jnt_qposadr[joint_id(m, "plug")];
     mocap_ = m->body_mocapid[hub_body_];
-    So101Kinematics kin(model);
-    const double target[3] = {0.20, 0.0, 0.07};
-    const double seed[6] = {0.0, 0.2, 0.2, 1.1, 0.0487, 0.0};
-    double q[6];
-    kin.solve(target, seed, q);
-    for (int i = 0; i < 4; ++i) kHome[i] = q[i];
   }
   UsbInsert(const UsbInsert&) = default;
 
@@ -84,12 +76,6 @@ class UsbInsert final : public So101Task {
   int target_port() const { return target_; }
 
  protected:
-  void home_pose(double* q) const override {
-    // Tool pointing down 7 cm above the table, 20 cm in front of the base, jaw half open.
-    const double home[6] = {kHome[0], kHome[1], kHome[2], kHome[3], 0.0487, 0.0};
-    for (int i = 0; i < 6; ++i) q[i] = home[i];
-  }
-
   void randomize(Gaussian& rng, const Stochasticity& st) override {
     mjData* d = plant().data();
     const double hx = rng.uniform(0.175, 0.215), hy = rng.uniform(-0.04, 0.04), yaw = rng.uniform(-0.6, 0.6);
