@@ -1,9 +1,12 @@
 // so101_catch_rolling: catch a ball rolling across the table at a random speed and
 // heading, and drop it into a basket (the paper's SO-101 "catch moving object" task).
 //
-// Observation (11): 6 joint angles (rad, from the servo encoders); ball x, y, z (m);
-// basket x, y (m, centre). Positions only: the ball's velocity is not observed, the
-// expert estimates it from its own memory of past observations.
+// Observation (13): 6 joint angles (rad, from the servo encoders); ball x, y, z (m);
+// basket x, y (m, centre); ball vx, vy (m/s), what a ball tracker reports (here the
+// simulator's velocity, without tracker noise). The chunk policy sees one observation
+// per request, so it needs the velocity in it: a policy given positions only scored
+// naive 0.10 (docs/learning.md). The expert does not read it: it estimates the velocity
+// from its own memory of past positions.
 // Action (6): absolute joint position targets (rad) at 30 Hz.
 // Scene: the ball (35 mm, 20 g) is launched from one side (|y| = 14 cm) across the front
 // of the arm at 0.08-0.15 m/s, crossing y = 0 at x 0.17-0.22 m with a heading within
@@ -41,12 +44,12 @@ constexpr double kBumpYaw = 0.15;       // rad rms heading change per bump
 constexpr double kBumpSpeed = 0.10;     // relative speed change rms per bump
 
 TaskSpec catch_rolling_spec() {
-  return so101_spec("so101_catch_rolling", 360 /* 12 s */, "q[6] rad (encoders); ball x,y,z m (no velocity); basket x,y m");
+  return so101_spec("so101_catch_rolling", 360 /* 12 s */, "q[6] rad (encoders); ball x,y,z m; basket x,y m; ball vx,vy m/s (tracker)");
 }
 
 class CatchRolling final : public So101Task {
  public:
-  explicit CatchRolling(MjModelPtr model) : So101Task(catch_rolling_spec(), model, 5) {
+  explicit CatchRolling(MjModelPtr model) : So101Task(catch_rolling_spec(), model, 7) {
     const mjModel* m = plant().model();
     ball_body_ = body_id(m, "ball");
     basket_body_ = body_id(m, "basket");
@@ -152,6 +155,9 @@ class CatchRolling final : public So101Task {
     f[2] = static_cast<float>(bp[2]);
     f[3] = static_cast<float>(d->mocap_pos[3 * mocap_ + 0]);
     f[4] = static_cast<float>(d->mocap_pos[3 * mocap_ + 1]);
+    const double* bv = d->qvel + ball_dof_;
+    f[5] = static_cast<float>(bv[0]);
+    f[6] = static_cast<float>(bv[1]);
   }
 
   TaskStatus evaluate() const override {

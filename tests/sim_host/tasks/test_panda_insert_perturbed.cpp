@@ -8,28 +8,23 @@
 #include <string>
 
 #include "run/episode.hpp"
+#include "sim_helpers.hpp"
 #include "sim/mujoco_model.hpp"
 #include "tasks/panda_tasks.hpp"
 #include "tasks/task.hpp"
 
 namespace {
 
-using dc::sim::EpisodeConfig;
 using dc::sim::EpisodeResult;
 using dc::sim::PandaTask;
 
 const char* const kTask = "panda_insert_perturbed";
 
 EpisodeResult run(std::uint64_t seed, double sigma, bool record = false) {
-  std::unique_ptr<dc::sim::SimTask> task = dc::sim::make_task(kTask);
-  std::unique_ptr<dc::sim::Expert> expert = dc::sim::make_expert(kTask);
-  REQUIRE(static_cast<bool>(task));
-  REQUIRE(static_cast<bool>(expert));
-  EpisodeConfig c;
-  c.seed = seed;
-  c.stochasticity.sigma = sigma;
-  c.record = record;
-  return dc::sim::run_episode(*task, *expert, c);
+  dc::test::EpisodeKnobs k;
+  k.sigma = sigma;
+  k.record = record;
+  return dc::test::run_expert_episode(kTask, seed, k);
 }
 
 // The task with its Panda interface (the registry hands out SimTasks; no RTTI here).

@@ -10,32 +10,21 @@
 #include <vector>
 
 #include "run/episode.hpp"
+#include "sim_helpers.hpp"
 #include "tasks/task.hpp"
 
 namespace {
 
-using dc::sim::EpisodeConfig;
 using dc::sim::EpisodeResult;
 using dc::sim::SimTask;
 using dc::sim::Stochasticity;
 
 const char* const kTask = "so101_catch_rolling";
-constexpr int kObs = 11;
+constexpr int kObs = 13;
 
 EpisodeResult run(std::uint64_t seed, double sigma, double perturbation, bool record = false,
                   dc::sim::PolicyKind policy = dc::sim::PolicyKind::kExpert, double backlash_deg = 0.5) {
-  std::unique_ptr<SimTask> task = dc::sim::make_task(kTask);
-  std::unique_ptr<dc::sim::Expert> expert = dc::sim::make_expert(kTask);
-  REQUIRE(static_cast<bool>(task));
-  REQUIRE(static_cast<bool>(expert));
-  EpisodeConfig c;
-  c.seed = seed;
-  c.policy = policy;
-  c.stochasticity.sigma = sigma;
-  c.stochasticity.backlash_deg = backlash_deg;
-  c.stochasticity.perturbation = perturbation;
-  c.record = record;
-  return dc::sim::run_episode(*task, *expert, c);
+  return dc::test::run_expert_episode(kTask, seed, {sigma, perturbation, backlash_deg, record, policy});
 }
 
 // Holds the arm where it starts (7 cm above the table: the ball rolls underneath).
@@ -88,7 +77,7 @@ TEST_CASE("so101_catch_rolling: spec and layout") {
   CHECK(s.chunk_length == 30);
   CHECK(s.execution_horizon == 30);
   CHECK(s.episode_steps == 360);
-  CHECK(s.obs_dim == kObs);  // 6 joints, ball x y z, basket x y: positions only
+  CHECK(s.obs_dim == kObs);  // 6 joints, ball x y z, basket x y, ball vx vy
   CHECK(s.action_dim == 6);
   REQUIRE(s.action_scale.size() == 6u);
   CHECK(s.action_scale[0] == doctest::Approx(0.0349));
@@ -104,6 +93,21 @@ TEST_CASE("so101_catch_rolling: spec and layout") {
   CHECK(basket_r > 0.159);
   CHECK(basket_r < 0.201);
   CHECK(o[10] * o[7] > 0.0);  // the basket stands on the side the ball comes from
+  // The tracked velocity: launched at 0.08-0.15 m/s towards y = 0, and what the
+  // positions of the next ticks say.
+  const double speed = std::hypot(o[11], o[12]);
+  CHECK(speed > 0.075);
+  CHECK(speed < 0.155);
+  CHECK(o[12] * o[7] < 0.0);
+  const float x0 = o[6], y0 = o[7], vx0 = o[11], vy0 = o[12];  // o is the board's buffer
+  for (int k = 0; k < 3; ++k) {
+    task->advance();
+    task->control_tick(hold);
+  }
+  const float* o3 = task->last_observation();
+  const double period = 1.0 / s.control_hz;
+  CHECK(std::fabs((o3[6] - x0) / (3 * period) - 0.5 * (vx0 + o3[11])) < 0.005);  // m/s
+  CHECK(std::fabs((o3[7] - y0) / (3 * period) - 0.5 * (vy0 + o3[12])) < 0.005);
 }
 
 TEST_CASE("so101_catch_rolling: the expert catches the ball and drops it in the basket at sigma 0") {

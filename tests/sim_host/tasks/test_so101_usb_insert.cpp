@@ -9,6 +9,7 @@
 #include <string>
 
 #include "run/episode.hpp"
+#include "sim_helpers.hpp"
 #include "sim/mujoco_model.hpp"
 #include "sim/so101_plant.hpp"
 #include "tasks/so101_tasks.hpp"
@@ -16,7 +17,6 @@
 
 namespace {
 
-using dc::sim::EpisodeConfig;
 using dc::sim::EpisodeResult;
 using dc::sim::So101Task;
 
@@ -33,18 +33,7 @@ std::uint64_t episode_seed(std::uint64_t seed, int index) {
 
 EpisodeResult run(std::uint64_t seed, double sigma, double perturbation = 1.0, bool record = false,
                   dc::sim::PolicyKind policy = dc::sim::PolicyKind::kExpert, double backlash_deg = 0.5) {
-  std::unique_ptr<dc::sim::SimTask> task = dc::sim::make_task(kTask);
-  std::unique_ptr<dc::sim::Expert> expert = dc::sim::make_expert(kTask);
-  REQUIRE(static_cast<bool>(task));
-  REQUIRE(static_cast<bool>(expert));
-  EpisodeConfig c;
-  c.seed = seed;
-  c.stochasticity.sigma = sigma;
-  c.stochasticity.perturbation = perturbation;
-  c.stochasticity.backlash_deg = backlash_deg;
-  c.record = record;
-  c.policy = policy;
-  return dc::sim::run_episode(*task, *expert, c);
+  return dc::test::run_expert_episode(kTask, seed, {sigma, perturbation, backlash_deg, record, policy});
 }
 
 // The task with its So101Task interface (plant access), on a model prepared as the
