@@ -6,10 +6,12 @@
 # success_vs_n.png}, build/results/TASK.md and build/results/results.md (the tables of
 # every task run so far, claims checked).
 # Usage: scripts/results.sh [EPISODES (default 500)] [TASK...]
+#   WM_EPISODES=K: episodes of the other world models' rows (default EPISODES)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 episodes=${1:-500}
 shift || true
+wm_episodes=${WM_EPISODES:-$episodes}
 tasks=("$@")
 [ ${#tasks[@]} -gt 0 ] || tasks=(so101_usb_insert so101_catch_rolling so101_pick_insert panda_insert_perturbed)
 scripts/setup.sh
@@ -25,13 +27,15 @@ for task in "${tasks[@]}"; do
   fi
   start=$(date +%s)
   md=$out/$task.md
-  echo "\`scripts/results.sh $episodes $task\`: $episodes episodes per setting, sigma 0.2, 1 deg backlash, d = 1, seed 1" > "$md.tmp"
+  cmd="scripts/results.sh $episodes $task"
+  [ "$wm_episodes" = "$episodes" ] || cmd="WM_EPISODES=$wm_episodes $cmd"
+  echo "\`$cmd\`: $episodes episodes per setting ($wm_episodes for the other world models), sigma 0.2, 1 deg backlash, d = 1, seed 1" > "$md.tmp"
   echo >> "$md.tmp"
   "$bin" demo --task "$task" --episodes "$episodes" --out "$out/$task"
   cat "$out/$task/results.md" >> "$md.tmp"
   for wm in ebjepa rssm; do
     [ -f "models/$task/$wm.dcm" ] || continue
-    "$bin" demo --task "$task" --wm "$wm" --no-baselines --episodes "$episodes" --out "$out/$task-$wm"
+    "$bin" demo --task "$task" --wm "$wm" --no-baselines --episodes "$wm_episodes" --out "$out/$task-$wm"
     echo >> "$md.tmp"
     cat "$out/$task-$wm/results.md" >> "$md.tmp"
   done

@@ -22,10 +22,13 @@ mkdir -p "$out" "$work"
 # the demonstrations hold recoveries (paper Fig. 4); failed episodes are dropped by the
 # policy trainer.
 "$bin" collect --task "$task" --episodes 150 --sigma-e 0.2 --backlash-deg 1 --seed 7 --out "$work/demos.bin"
-# The policy: 512 wide for the demo's task (measured better than 384: docs/learning.md), 384
-# for the others, within the 20 MB budget of models/.
-hidden=384
-[ "$task" = so101_pick_insert ] && hidden=512
+# The policy: 512 wide for the two tasks where that measured better than 384
+# (docs/learning.md), 384 for the others (512 did not help them), within the 20 MB budget
+# of models/.
+case $task in
+  so101_pick_insert | so101_catch_rolling) hidden=512 ;;
+  *) hidden=384 ;;
+esac
 "$bin" train policy --demos "$work/demos.bin" --out "$out/policy.dcm" --steps 15000 --hidden "$hidden" --seed 1 \
   --csv "$out/policy.loss.csv" --png "$work/policy.loss.png"
 # LeWM, the default world model: the 8-step rollout loss (docs/world-models.md: its dreams
