@@ -4,29 +4,32 @@
 # quantizes the shipped JEPA world model, records 120 ticks (N = 10, chunk 30), builds
 # firmware/m7_tick and runs it with `-icount shift=0`. Prints instructions per tick,
 # the replay hash against the host's, and the image's flash and RAM.
-# Usage: scripts/m7_tick.sh [lewm|ebjepa] [latent bits 8|16] [activation bits 8|16]
+# Usage: scripts/m7_tick.sh [lewm|ebjepa] [latent bits 8|16] [activation bits 8|16] [weight bits 8|16]
+# (the shipped models/so101_pick_insert/lewm.int8.dcm: scripts/m7_tick.sh lewm 16 16 16)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 wm=${1:-lewm}
 latent_bits=${2:-8}
 activation_bits=${3:-8}
+weight_bits=${4:-8}
 work=$PWD/build/m7_tick
 bin=build/host/sim_host/dreamchunk
 mkdir -p "$work"
 
 [ -f build/host/build.ninja ] || cmake --preset host > /dev/null
-cmake --build build/host --target dreamchunk -j2 > /dev/null
+cmake --build build/host --target dreamchunk -j1 > /dev/null
 [ -f "$work/calib.bin" ] || "$bin" collect --task so101_pick_insert --episodes 20 --sigma-e 0.2 --backlash-deg 1 \
     --seed 7 --out "$work/calib.bin" > /dev/null
 [ -f "$work/heldout.bin" ] || "$bin" collect --task so101_pick_insert --episodes 10 --sigma-e 0.2 --backlash-deg 1 \
     --seed 101 --out "$work/heldout.bin" > /dev/null
 "$bin" quantize --in "models/so101_pick_insert/$wm.dcm" --calib "$work/calib.bin" --out "$work/${wm}_int8.dcm" \
-    --heldout "$work/heldout.bin" --latent-bits "$latent_bits" --activation-bits "$activation_bits"
+    --heldout "$work/heldout.bin" --latent-bits "$latent_bits" --activation-bits "$activation_bits" \
+    --weight-bits "$weight_bits"
 "$bin" m7-record --int8 "$work/${wm}_int8.dcm" --demos "$work/heldout.bin" --out "$work/recording.bin" --ticks 120
 
 cmake --preset cortex-m7 -DDC_M7_TICK_MODEL="$work/${wm}_int8.dcm" -DDC_M7_TICK_RECORDING="$work/recording.bin" \
     -DDC_M7_TICK_LATENT_BITS="$latent_bits" > /dev/null
-cmake --build build/cortex-m7 --target m7_tick -j2 > /dev/null
+cmake --build build/cortex-m7 --target m7_tick -j1 > /dev/null
 elf=build/cortex-m7/firmware/m7_tick.elf
 status=0
 qemu-system-arm -M mps2-an500 -cpu cortex-m7 -nographic -semihosting-config enable=on,target=native \

@@ -53,17 +53,19 @@ struct Specs {
     if (n < kMaxTensors) out[n] = TensorSpec{id, rows, cols, dtype};
     ++n;
   }
-  // int8 Linear: int8 weight, int32 bias, [RMSNorm gamma int16], requantization, [SiLU table].
+  // Quantized Linear: int8 (int16 with kFlagInt16Weights) weight, int32 bias, [RMSNorm
+  // gamma int16], requantization (2 or, with int16 weights, 3 int32 per channel), [SiLU table].
+  bool wide_weights = false;
   void q_dense(TensorId w, TensorId rq, std::uint32_t out_dim, std::uint32_t in_dim) {
-    add(w, out_dim, in_dim, DType::kI8);
+    add(w, out_dim, in_dim, wide_weights ? DType::kI16 : DType::kI8);
     add(static_cast<TensorId>(static_cast<int>(w) + 1), out_dim, 1, DType::kI32);
-    add(rq, out_dim, 2, DType::kI32);
+    add(rq, out_dim, wide_weights ? 3 : 2, DType::kI32);
   }
   void q_dense_norm(TensorId w, TensorId rq, TensorId lut, std::uint32_t out_dim, std::uint32_t in_dim) {
-    add(w, out_dim, in_dim, DType::kI8);
+    add(w, out_dim, in_dim, wide_weights ? DType::kI16 : DType::kI8);
     add(static_cast<TensorId>(static_cast<int>(w) + 1), out_dim, 1, DType::kI32);
     add(static_cast<TensorId>(static_cast<int>(w) + 2), out_dim, 1, DType::kI16);
-    add(rq, out_dim, 2, DType::kI32);
+    add(rq, out_dim, wide_weights ? 3 : 2, DType::kI32);
     add(lut, static_cast<std::uint32_t>(q::kSiluLutSize), 1, DType::kI16);
   }
   // Linear(in -> out) followed by RMSNorm(out): weight, bias, norm scale.
@@ -125,9 +127,14 @@ std::size_t dtype_size(DType t) {
   return 0;
 }
 
-int expected_tensors(ModelKind kind, const ModelDims& d, TensorSpec* out, Error* err) {
+int expected_tensors(ModelKind kind, const ModelDims& d, TensorSpec* out, Error* err, std::uint32_t flags) {
   Specs s{out};
   *err = Error::kOk;
+  if ((flags & ~kFlagInt16Weights) != 0 || ((flags & kFlagInt16Weights) != 0 && kind != ModelKind::kJepaInt8)) {
+    *err = Error::kUnsupportedVersion;
+    return -1;
+  }
+  s.wide_weights = (flags & kFlagInt16Weights) != 0;
   if (kind == ModelKind::kJepaInt8) {
     static const int kUsed[] = {kDimObs, kDimAction, kDimHidden, kDimEmbed, kDimLatent,
                                 kDimActionHidden, kDimActionEmbed, kDimPredHidden};
@@ -280,8 +287,11 @@ Error validate_int8_jepa(const ModelView& v) {
   if (latent_bits != 8 && latent_bits != 16) return Error::kBadQuantParams;
   // An int16 latent is an int16 input of the predictor's first Linear.
   if (latent_bits == 16 && v.dims[kDimLatent] + v.dims[kDimActionEmbed] > 516) return Error::kBadDimensions;
-  // int16 activations into int8 weights: in x 127 x 32767 must fit the int32 accumulator.
-  if (act_bits == 16) {
+  // int16 activations into int8 weights: in x 127 x 32767 must fit the int32 accumulator
+  // (int16 weights accumulate in int64: no bound).
+  const TensorSpec* w0 = v.spec(TensorId::kEncW0);
+  const bool wide_weights = w0 != nullptr && w0->dtype == DType::kI16;
+  if (act_bits == 16 && !wide_weights) {
     const ModelDims& d = v.dims;
     if (d[kDimHidden] > 516 || d[kDimPredHidden] > 516 || d[kDimActionHidden] > 516) return Error::kBadDimensions;
   }
@@ -293,12 +303,15 @@ Error validate_int8_jepa(const ModelView& v) {
     const char* name = tensor_name(s.id);
     const bool is_rq = std::strstr(name, ".rq") != nullptr, is_lut = std::strstr(name, ".lut") != nullptr;
     if (is_rq) {
-      std::int32_t m, sh;
+      std::int32_t m, sh, pre = 0;
+      const std::size_t row = 4 * static_cast<std::size_t>(s.cols);
       for (std::uint32_t o = 0; o < s.rows; ++o) {
-        std::memcpy(&m, v.bytes[i] + 8 * o, 4);
-        std::memcpy(&sh, v.bytes[i] + 8 * o + 4, 4);
+        std::memcpy(&m, v.bytes[i] + row * o, 4);
+        std::memcpy(&sh, v.bytes[i] + row * o + 4, 4);
+        if (s.cols == 3) std::memcpy(&pre, v.bytes[i] + row * o + 8, 4);
         if (m < q::kMinMultiplier) return Error::kBadRequantMultiplier;
         if (sh < q::kMinShift || sh > q::kMaxShift) return Error::kBadRequantShift;
+        if (pre < 0 || pre > q::kMaxPreShift) return Error::kBadRequantShift;
       }
     }
     if (is_lut) {
@@ -344,7 +357,7 @@ Error parse_model(ByteSpan file, ModelView* out) {
   if (reinterpret_cast<std::uintptr_t>(p) % alignof(float) != 0) return Error::kMisaligned;
   if (crc32(p, file_size - 4) != get_u32(p + file_size - 4)) return Error::kCrcMismatch;
   const std::uint32_t flags = get_u32(p + kOffFlags);
-  if ((flags & ~kFlagMetadata) != 0) return Error::kUnsupportedVersion;
+  if ((flags & ~(kFlagMetadata | kFlagInt16Weights)) != 0) return Error::kUnsupportedVersion;
   // Where the tensors must end: before the metadata block, or before the CRC.
   std::size_t tensors_end = file_size - 4;
   std::uint32_t metadata_size = 0;
@@ -362,7 +375,7 @@ Error parse_model(ByteSpan file, ModelView* out) {
   if (!(v.rms_eps > 0.0f) || !(v.ln_eps > 0.0f)) return Error::kBadDimensions;
   for (int i = 0; i < kDimCount; ++i) v.dims[i] = get_u32(p + kOffDims + 4 * static_cast<std::size_t>(i));
   Error err = Error::kOk;
-  const int n = expected_tensors(kind, v.dims, v.specs, &err);
+  const int n = expected_tensors(kind, v.dims, v.specs, &err, flags & kFlagInt16Weights);
   if (n < 0) return err;
   if (n > kMaxTensors) return Error::kOverCapacity;
   if (count != static_cast<std::uint32_t>(n) || table != kModelHeaderSize) return Error::kBadLayerTable;
@@ -400,10 +413,11 @@ Error parse_model(ByteSpan file, ModelView* out) {
   return Error::kOk;
 }
 
-std::size_t model_file_size(ModelKind kind, const ModelDims& dims, std::size_t metadata_size) {
+std::size_t model_file_size(ModelKind kind, const ModelDims& dims, std::size_t metadata_size,
+                            std::uint32_t layout_flags) {
   TensorSpec specs[kMaxTensors];
   Error err;
-  const int n = expected_tensors(kind, dims, specs, &err);
+  const int n = expected_tensors(kind, dims, specs, &err, layout_flags);
   if (n < 0 || n > kMaxTensors) return 0;
   std::size_t off = align_up(kModelHeaderSize + kTensorEntrySize * static_cast<std::size_t>(n));
   for (int i = 0; i < n; ++i)
@@ -433,14 +447,15 @@ Error write_model(ModelKind kind, const ModelDims& dims, float rms_eps, float ln
 
 Error write_model_raw(ModelKind kind, const ModelDims& dims, float rms_eps, float ln_eps,
                       TensorFillRaw fill, void* ctx, std::uint8_t* out, std::size_t capacity,
-                      std::size_t* written, const char* metadata, std::size_t metadata_size) {
+                      std::size_t* written, const char* metadata, std::size_t metadata_size,
+                      std::uint32_t layout_flags) {
   TensorSpec specs[kMaxTensors];
   Error err = Error::kOk;
-  const int n = expected_tensors(kind, dims, specs, &err);
+  const int n = expected_tensors(kind, dims, specs, &err, layout_flags);
   if (n < 0) return err;
   if (n > kMaxTensors) return Error::kOverCapacity;
   if (metadata_size > 0 && metadata == nullptr) return Error::kBadConfig;
-  const std::size_t size = model_file_size(kind, dims, metadata_size);
+  const std::size_t size = model_file_size(kind, dims, metadata_size, layout_flags);
   if (size > capacity) return Error::kBufferTooSmall;
   if (size > 0xFFFFFFFFu) return Error::kOverCapacity;
   if (reinterpret_cast<std::uintptr_t>(out) % alignof(float) != 0) return Error::kMisaligned;
@@ -451,7 +466,7 @@ Error write_model_raw(ModelKind kind, const ModelDims& dims, float rms_eps, floa
   put_u32(out + kOffFileSize, static_cast<std::uint32_t>(size));
   put_u32(out + kOffTensorCount, static_cast<std::uint32_t>(n));
   put_u32(out + kOffTableOffset, kModelHeaderSize);
-  put_u32(out + kOffFlags, metadata_size > 0 ? kFlagMetadata : 0u);
+  put_u32(out + kOffFlags, (metadata_size > 0 ? kFlagMetadata : 0u) | layout_flags);
   put_f32(out + kOffRmsEps, rms_eps);
   put_f32(out + kOffLnEps, ln_eps);
   for (int i = 0; i < kDimCount; ++i) put_u32(out + kOffDims + 4 * static_cast<std::size_t>(i), dims[i]);

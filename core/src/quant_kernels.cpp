@@ -32,6 +32,23 @@ void linear_reference(const std::int8_t* W, const std::int32_t* bias, const std:
   }
 }
 
+void linear_reference(const std::int16_t* W, const std::int32_t* bias, const std::int32_t* requant,
+                      int out, int in, const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy,
+                      std::int32_t lo, std::int32_t hi) {
+  for (int r = 0; r < n; ++r) {
+    const std::int16_t* x = X + static_cast<long>(r) * ldx;
+    std::int16_t* y = Y + static_cast<long>(r) * ldy;
+    for (int o = 0; o < out; ++o) {
+      const std::int16_t* w = W + static_cast<long>(o) * in;
+      std::int64_t acc = bias[o];
+      for (int i = 0; i < in; ++i) acc += static_cast<std::int32_t>(w[i]) * x[i];
+      const std::int32_t* rq = requant + 3 * o;
+      y[o] = static_cast<std::int16_t>(
+          clamp_i32(multiply_by_quantized_multiplier(rounding_narrow_i64(acc, rq[2]), rq[0], rq[1]), lo, hi));
+    }
+  }
+}
+
 std::int32_t silu_lut(std::int32_t t, const std::int16_t* lut, std::int32_t frac_bits, std::int32_t out_max) {
   const std::int32_t u = clamp_i32(t, -32768, 32767) + 32768;
   const std::int32_t i = u >> 8, f = u & 255;

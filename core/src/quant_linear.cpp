@@ -27,6 +27,12 @@ inline std::int16_t requantize(std::int32_t acc, const std::int32_t* rq, std::in
   return static_cast<std::int16_t>(clamp_i32(multiply_by_quantized_multiplier(acc, rq[0], rq[1]), lo, hi));
 }
 
+// int16 weights: (multiplier, shift, pre-shift) per channel.
+inline std::int16_t requantize_wide(std::int64_t acc, const std::int32_t* rq, std::int32_t lo, std::int32_t hi) {
+  return static_cast<std::int16_t>(
+      clamp_i32(multiply_by_quantized_multiplier(rounding_narrow_i64(acc, rq[2]), rq[0], rq[1]), lo, hi));
+}
+
 #if DC_Q_LINEAR_M7
 // One input row, re-ordered per group of four as (x0, x2, x1, x3): SXTB16 of a weight
 // word gives (w0, w2), of the word rotated by 8 (w1, w3), so each pairs with one word
@@ -109,6 +115,77 @@ void linear_m7(const std::int8_t* W, const std::int32_t* bias, const std::int32_
     }
   }
 }
+
+// int16 weights: SMLALD, two 16 x 16 MACs into a 64-bit accumulator, straight from the
+// weight and activation words (no unpacking); two outputs share each activation load.
+void linear_w16_m7(const std::int16_t* W, const std::int32_t* bias, const std::int32_t* requant, int out, int in,
+                   const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy, std::int32_t lo,
+                   std::int32_t hi) {
+  const int pairs = in / 2, tail = pairs * 2, quads = in / 4;
+  // LDRD needs word-aligned rows: an even `in`, aligned W and X rows (else the C loop).
+  const bool w_aligned = in % 2 == 0 && (reinterpret_cast<std::uintptr_t>(W) & 3u) == 0;
+  for (int r = 0; r < n; ++r) {
+    const std::int16_t* x = X + static_cast<long>(r) * ldx;
+    std::int16_t* y = Y + static_cast<long>(r) * ldy;
+    const bool aligned = w_aligned && (reinterpret_cast<std::uintptr_t>(x) & 3u) == 0;
+    int o = 0;
+    for (; o + 1 < out; o += 2) {
+      const std::int16_t* w0 = W + static_cast<long>(o) * in;
+      const std::int16_t* w1 = w0 + in;
+      std::int64_t a0 = bias[o], a1 = bias[o + 1];
+      int g = 0;
+      if (aligned && quads > 0) {
+        // Per group of four inputs: LDRD of the row, LDRD of each weight row, four
+        // SMLALD into two 64-bit accumulators: 8 MACs in 9 instructions with the loop.
+        auto l0 = static_cast<std::uint32_t>(a0), h0 = static_cast<std::uint32_t>(a0 >> 32);
+        auto l1 = static_cast<std::uint32_t>(a1), h1 = static_cast<std::uint32_t>(a1 >> 32);
+        const std::int16_t* xp = x;
+        const std::int16_t* p0 = w0;
+        const std::int16_t* p1 = w1;
+        std::uint32_t x01, x23, u0, u1;
+        int count = quads;
+        __asm__ volatile(
+            "1:\n"
+            "ldrd %[x01], %[x23], [%[xp]], #8\n"
+            "ldrd %[u0], %[u1], [%[p0]], #8\n"
+            "smlald %[l0], %[h0], %[u0], %[x01]\n"
+            "smlald %[l0], %[h0], %[u1], %[x23]\n"
+            "ldrd %[u0], %[u1], [%[p1]], #8\n"
+            "smlald %[l1], %[h1], %[u0], %[x01]\n"
+            "smlald %[l1], %[h1], %[u1], %[x23]\n"
+            "subs %[count], %[count], #1\n"
+            "bne 1b\n"
+            : [l0] "+r"(l0), [h0] "+r"(h0), [l1] "+r"(l1), [h1] "+r"(h1), [xp] "+r"(xp), [p0] "+r"(p0),
+              [p1] "+r"(p1), [count] "+r"(count), [x01] "=&r"(x01), [x23] "=&r"(x23), [u0] "=&r"(u0),
+              [u1] "=&r"(u1)
+            :
+            : "cc", "memory");
+        a0 = static_cast<std::int64_t>((static_cast<std::uint64_t>(h0) << 32) | l0);
+        a1 = static_cast<std::int64_t>((static_cast<std::uint64_t>(h1) << 32) | l1);
+        g = 2 * quads;
+      }
+      for (; g < pairs; ++g) {
+        const auto xv = static_cast<std::int32_t>(load_u32(x + 2 * g));
+        a0 = __smlald(static_cast<std::int32_t>(load_u32(w0 + 2 * g)), xv, a0);
+        a1 = __smlald(static_cast<std::int32_t>(load_u32(w1 + 2 * g)), xv, a1);
+      }
+      for (int i = tail; i < in; ++i) {
+        a0 += static_cast<std::int32_t>(w0[i]) * x[i];
+        a1 += static_cast<std::int32_t>(w1[i]) * x[i];
+      }
+      y[o] = requantize_wide(a0, requant + 3 * o, lo, hi);
+      y[o + 1] = requantize_wide(a1, requant + 3 * o + 3, lo, hi);
+    }
+    for (; o < out; ++o) {
+      const std::int16_t* w0 = W + static_cast<long>(o) * in;
+      std::int64_t a0 = bias[o];
+      for (int g = 0; g < pairs; ++g)
+        a0 = __smlald(static_cast<std::int32_t>(load_u32(w0 + 2 * g)), static_cast<std::int32_t>(load_u32(x + 2 * g)), a0);
+      for (int i = tail; i < in; ++i) a0 += static_cast<std::int32_t>(w0[i]) * x[i];
+      y[o] = requantize_wide(a0, requant + 3 * o, lo, hi);
+    }
+  }
+}
 #endif
 
 #if DC_Q_LINEAR_NEON
@@ -135,8 +212,139 @@ void linear_neon(const std::int8_t* W, const std::int32_t* bias, const std::int3
 }
 #endif
 
+#if DC_Q_LINEAR_NEON
+// int16 weights: VMULL (16 x 16 -> 32) then VPADAL into int64 lanes: exact.
+void linear_w16_neon(const std::int16_t* W, const std::int32_t* bias, const std::int32_t* requant, int out, int in,
+                     const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy, std::int32_t lo,
+                     std::int32_t hi) {
+  const int tail = in / 8 * 8;
+  for (int r = 0; r < n; ++r) {
+    const std::int16_t* x = X + static_cast<long>(r) * ldx;
+    std::int16_t* y = Y + static_cast<long>(r) * ldy;
+    for (int o = 0; o < out; ++o) {
+      const std::int16_t* w = W + static_cast<long>(o) * in;
+      int64x2_t acc = vdupq_n_s64(0);
+      for (int i = 0; i < tail; i += 8) {
+        const int16x8_t wv = vld1q_s16(w + i);
+        const int16x8_t xv = vld1q_s16(x + i);
+        acc = vpadalq_s32(acc, vmull_s16(vget_low_s16(wv), vget_low_s16(xv)));
+        acc = vpadalq_s32(acc, vmull_high_s16(wv, xv));
+      }
+      std::int64_t a = bias[o] + vaddvq_s64(acc);
+      for (int i = tail; i < in; ++i) a += static_cast<std::int32_t>(w[i]) * x[i];
+      y[o] = requantize_wide(a, requant + 3 * o, lo, hi);
+    }
+  }
+}
+#endif
+
 #if DC_Q_LINEAR_SSE2
+// int16 weights: PMADDWD gives int32 pair sums (|sum| <= 2 x 32767^2 < 2^31, the
+// activations never hold -32768); each is split into its high and low 16 bits, summed
+// in int32 lanes that cannot overflow for in <= 2^16, and recombined in int64.
+inline std::int64_t wide_total(std::int64_t hi, std::int64_t lo) { return hi * 65536 + lo; }
+
+inline std::int64_t hsum_wide_sse2(__m128i hi, __m128i lo) {
+  alignas(16) std::int32_t h[4], l[4];
+  _mm_store_si128(reinterpret_cast<__m128i*>(h), hi);
+  _mm_store_si128(reinterpret_cast<__m128i*>(l), lo);
+  return wide_total(static_cast<std::int64_t>(h[0]) + h[1] + h[2] + h[3],
+                    static_cast<std::int64_t>(l[0]) + l[1] + l[2] + l[3]);
+}
 }  // namespace
+
+void linear_sse2(const std::int16_t* W, const std::int32_t* bias, const std::int32_t* requant, int out, int in,
+                 const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy, std::int32_t lo, std::int32_t hi) {
+  const int tail = in / 8 * 8;
+  const __m128i low16 = _mm_set1_epi32(0xFFFF);
+  for (int r = 0; r < n; ++r) {
+    const std::int16_t* x = X + static_cast<long>(r) * ldx;
+    std::int16_t* y = Y + static_cast<long>(r) * ldy;
+    int o = 0;
+    for (; o + 1 < out; o += 2) {  // two outputs share each activation load
+      const std::int16_t* w0 = W + static_cast<long>(o) * in;
+      const std::int16_t* w1 = w0 + in;
+      __m128i h0 = _mm_setzero_si128(), l0 = h0, h1 = h0, l1 = h0;
+      for (int i = 0; i < tail; i += 8) {
+        const __m128i xv = _mm_loadu_si128(reinterpret_cast<const __m128i*>(x + i));
+        const __m128i p0 = _mm_madd_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(w0 + i)), xv);
+        const __m128i p1 = _mm_madd_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(w1 + i)), xv);
+        h0 = _mm_add_epi32(h0, _mm_srai_epi32(p0, 16));
+        l0 = _mm_add_epi32(l0, _mm_and_si128(p0, low16));
+        h1 = _mm_add_epi32(h1, _mm_srai_epi32(p1, 16));
+        l1 = _mm_add_epi32(l1, _mm_and_si128(p1, low16));
+      }
+      std::int64_t a0 = bias[o] + hsum_wide_sse2(h0, l0), a1 = bias[o + 1] + hsum_wide_sse2(h1, l1);
+      for (int i = tail; i < in; ++i) {
+        a0 += static_cast<std::int32_t>(w0[i]) * x[i];
+        a1 += static_cast<std::int32_t>(w1[i]) * x[i];
+      }
+      y[o] = requantize_wide(a0, requant + 3 * o, lo, hi);
+      y[o + 1] = requantize_wide(a1, requant + 3 * o + 3, lo, hi);
+    }
+    for (; o < out; ++o) {
+      const std::int16_t* w = W + static_cast<long>(o) * in;
+      std::int64_t a = bias[o];
+      for (int i = 0; i < in; ++i) a += static_cast<std::int32_t>(w[i]) * x[i];
+      y[o] = requantize_wide(a, requant + 3 * o, lo, hi);
+    }
+  }
+}
+
+namespace {
+__attribute__((target("avx2"))) std::int64_t hsum_wide_avx2(__m256i hi, __m256i lo) {
+  alignas(32) std::int32_t h[8], l[8];
+  _mm256_store_si256(reinterpret_cast<__m256i*>(h), hi);
+  _mm256_store_si256(reinterpret_cast<__m256i*>(l), lo);
+  std::int64_t sh = 0, sl = 0;
+  for (int k = 0; k < 8; ++k) {
+    sh += h[k];
+    sl += l[k];
+  }
+  return wide_total(sh, sl);
+}
+
+__attribute__((target("avx2"))) void linear_w16_avx2(const std::int16_t* W, const std::int32_t* bias,
+                                                     const std::int32_t* requant, int out, int in,
+                                                     const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy,
+                                                     std::int32_t lo, std::int32_t hi) {
+  const int tail = in / 16 * 16;
+  const __m256i low16 = _mm256_set1_epi32(0xFFFF);
+  for (int r = 0; r < n; ++r) {
+    const std::int16_t* x = X + static_cast<long>(r) * ldx;
+    std::int16_t* y = Y + static_cast<long>(r) * ldy;
+    int o = 0;
+    for (; o + 1 < out; o += 2) {
+      const std::int16_t* w0 = W + static_cast<long>(o) * in;
+      const std::int16_t* w1 = w0 + in;
+      __m256i h0 = _mm256_setzero_si256(), l0 = h0, h1 = h0, l1 = h0;
+      for (int i = 0; i < tail; i += 16) {
+        const __m256i xv = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(x + i));
+        const __m256i p0 = _mm256_madd_epi16(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(w0 + i)), xv);
+        const __m256i p1 = _mm256_madd_epi16(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(w1 + i)), xv);
+        h0 = _mm256_add_epi32(h0, _mm256_srai_epi32(p0, 16));
+        l0 = _mm256_add_epi32(l0, _mm256_and_si256(p0, low16));
+        h1 = _mm256_add_epi32(h1, _mm256_srai_epi32(p1, 16));
+        l1 = _mm256_add_epi32(l1, _mm256_and_si256(p1, low16));
+      }
+      std::int64_t a0 = bias[o] + hsum_wide_avx2(h0, l0), a1 = bias[o + 1] + hsum_wide_avx2(h1, l1);
+      for (int i = tail; i < in; ++i) {
+        a0 += static_cast<std::int32_t>(w0[i]) * x[i];
+        a1 += static_cast<std::int32_t>(w1[i]) * x[i];
+      }
+      y[o] = requantize_wide(a0, requant + 3 * o, lo, hi);
+      y[o + 1] = requantize_wide(a1, requant + 3 * o + 3, lo, hi);
+    }
+    for (; o < out; ++o) {
+      const std::int16_t* w = W + static_cast<long>(o) * in;
+      std::int64_t a = bias[o];
+      for (int i = 0; i < in; ++i) a += static_cast<std::int32_t>(w[i]) * x[i];
+      y[o] = requantize_wide(a, requant + 3 * o, lo, hi);
+    }
+  }
+}
+}  // namespace
+
 
 inline __m128i widen_weights(const std::int8_t* w) {
   const __m128i w8 = _mm_loadl_epi64(reinterpret_cast<const __m128i*>(w));
@@ -282,6 +490,23 @@ void linear(const std::int8_t* W, const std::int32_t* bias, const std::int32_t* 
   return;
 #endif
   linear_reference(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
+}
+
+void linear(const std::int16_t* W, const std::int32_t* bias, const std::int32_t* requant, int out,
+            int in, const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy, std::int32_t lo,
+            std::int32_t hi) {
+#if DC_Q_LINEAR_M7
+  linear_w16_m7(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
+#elif DC_Q_LINEAR_NEON
+  linear_w16_neon(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
+#elif DC_Q_LINEAR_SSE2
+  if (cpu_has_avx2())
+    linear_w16_avx2(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
+  else
+    linear_sse2(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
+#else
+  linear_reference(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
+#endif
 }
 
 }  // namespace q

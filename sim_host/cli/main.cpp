@@ -350,6 +350,18 @@ int main(int argc, char** argv) {
       ->capture_default_str()->check(CLI::IsMember({8, 16}));
   qz->add_option("--latent-bits", qz_opt.latent_bits, "Latent (pools, matcher) and action embedding: 8 or 16")
       ->capture_default_str()->check(CLI::IsMember({8, 16}));
+  qz->add_option("--weight-bits", qz_opt.weight_bits, "Weights: 8 or 16 (per output channel; int16 accumulates in int64)")
+      ->capture_default_str()->check(CLI::IsMember({8, 16}));
+  qz->add_option("--calib-percentile", qz_opt.calib_percentile,
+                 "Activation ranges from this percentile of |value| instead of the maximum (100 = max)")
+      ->capture_default_str()->check(CLI::Range(90.0, 100.0));
+  int qz_diag_bits = 0;
+  std::string qz_diag_layers = "all";
+  qz->add_option("--diagnose-weights", qz_diag_bits,
+                 "Diagnostic: also measure the float model with only its weights rounded to 8 or 16 bits (needs --heldout)")
+      ->check(CLI::IsMember({0, 8, 16}));
+  qz->add_option("--diagnose-layers", qz_diag_layers, "Layers --diagnose-weights rounds: all or e.g. enc0,pred1")
+      ->capture_default_str();
   qz->add_option("--candidates", qz_candidates, "N of the agreement check")->capture_default_str()->check(CLI::Range(1, 32));
   qz->callback([&]() {
     auto fail = [](const std::string& what) {
@@ -384,6 +396,19 @@ int main(int argc, char** argv) {
                   ar.clear_agreeing, ar.clear_ticks,
                   100.0 * static_cast<double>(ar.clear_agreeing) / static_cast<double>(std::max<std::size_t>(ar.clear_ticks, 1)),
                   ar.encode_rel_error, ar.dream_rel_error, ar.dream_rel_error_first, ar.chunk - 1, ar.dream_rel_error_last);
+      std::printf("%s", dc::quant::gap_histogram(ar).c_str());
+      if (qz_diag_bits != 0) {
+        std::vector<std::uint8_t> rounded;
+        dc::ModelView rv;
+        if (!dc::quant::round_weights(fm.view, qz_diag_bits, qz_diag_layers, &rounded, &error)) fail(error);
+        if (dc::parse_model(dc::ByteSpan{rounded.data(), rounded.size()}, &rv) != dc::Error::kOk) fail("rounded model");
+        if (!dc::quant::measure_agreement(fm.view, rv, pm.view, held, qz_candidates, 1, &ar, &error)) fail(error);
+        std::printf("diagnostic: float model with %s weights rounded to %d bits (rest float): %zu of %zu ticks (%.2f %%); encode %.5f, dreams 1 step %.5f, %d steps %.5f\n",
+                    qz_diag_layers.c_str(), qz_diag_bits, ar.agreeing, ar.ticks,
+                    100.0 * static_cast<double>(ar.agreeing) / static_cast<double>(std::max<std::size_t>(ar.ticks, 1)),
+                    ar.encode_rel_error, ar.dream_rel_error_first, ar.chunk - 1, ar.dream_rel_error_last);
+        std::printf("%s", dc::quant::gap_histogram(ar).c_str());
+      }
     }
   });
 

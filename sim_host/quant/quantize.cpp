@@ -5,6 +5,7 @@
 #include <cstring>
 #include <map>
 #include <memory>
+#include <type_traits>
 
 #include "dreamchunk/capacity.hpp"
 #include "dreamchunk/candidate_pool.hpp"
@@ -50,11 +51,32 @@ struct FLayer {
 
 double silu(double x) { return x / (1.0 + std::exp(-x)); }
 
-// Largest |value| seen per quantization domain.
+// Largest |value| seen per quantization domain, and a histogram of |value| (64 bins per
+// octave from 2^-40) for percentile calibration.
 struct Range {
+  static constexpr int kPerOctave = 64, kLowOctave = -40, kBins = 64 * 64;
   double max_abs = 0.0;
+  std::vector<std::uint64_t> hist = std::vector<std::uint64_t>(kBins, 0);
+  std::uint64_t count = 0;
   void see(const Vec& v) {
-    for (double x : v) max_abs = std::max(max_abs, std::fabs(x));
+    for (double x : v) {
+      const double a = std::fabs(x);
+      max_abs = std::max(max_abs, a);
+      const int bin = a > 0 ? static_cast<int>(std::floor((std::log2(a) - kLowOctave) * kPerOctave)) : 0;
+      ++hist[static_cast<std::size_t>(std::clamp(bin, 0, kBins - 1))];
+      ++count;
+    }
+  }
+  // The upper edge of the bin holding the p-th percentile of |value| (p = 100: the max).
+  double percentile(double p) const {
+    if (p >= 100.0 || count == 0) return max_abs;
+    const auto target = static_cast<std::uint64_t>(std::ceil(p / 100.0 * static_cast<double>(count)));
+    std::uint64_t seen = 0;
+    for (int b = 0; b < kBins; ++b) {
+      seen += hist[static_cast<std::size_t>(b)];
+      if (seen >= target) return std::min(max_abs, std::exp2(static_cast<double>(b + 1) / kPerOctave + kLowOctave));
+    }
+    return max_abs;
   }
 };
 
@@ -185,9 +207,10 @@ std::int32_t round_i32(double x) {
                                               static_cast<long long>(INT32_MAX)));
 }
 
-// Step of an int8 or int16 domain from its calibrated range.
-double step_of(const Range& r, int qmax, double headroom) {
-  return std::max(r.max_abs, 1e-6) * headroom / qmax;
+// Step of an int8 or int16 domain from its calibrated range: its maximum, or the
+// percentile given (activation domains only; values beyond it saturate).
+double step_of(const Range& r, int qmax, double headroom, double percentile = 100.0) {
+  return std::max(r.percentile(percentile), 1e-6) * headroom / qmax;
 }
 
 struct Builder {
@@ -195,6 +218,9 @@ struct Builder {
   std::vector<std::int32_t> qp = std::vector<std::int32_t>(kQParamCount, 0);
   int saturated = 0;
   int activation_bits = 8;
+  int weight_bits = 8;
+  int coarsened_channels = 0;
+  double percentile = 100.0;
 
   void set_multiplier(int slot_m, int slot_shift, double r) {
     const auto ms = quantize_multiplier(r, &saturated);
@@ -207,6 +233,11 @@ struct Builder {
   void linear(const FLayer& l, TensorId rq_id, double s_in, double s_out, int split = -1, double column_ratio = 1.0) {
     std::vector<std::int8_t> w(static_cast<std::size_t>(l.out) * l.in);
     std::vector<std::int32_t> b(static_cast<std::size_t>(l.out)), rq(static_cast<std::size_t>(l.out) * 2);
+    const bool wide = weight_bits == 16;
+    const int w_max = wide ? 32767 : 127;
+    const std::size_t cols = wide ? 3 : 2;
+    std::vector<std::int16_t> w16(wide ? w.size() : 0);
+    rq.resize(static_cast<std::size_t>(l.out) * cols);
     for (int o = 0; o < l.out; ++o) {
       auto eff = [&](int i) {
         const double x = l.w[o * l.in + i];
@@ -214,15 +245,33 @@ struct Builder {
       };
       double mx = 0;
       for (int i = 0; i < l.in; ++i) mx = std::max(mx, std::fabs(eff(i)));
-      const double s_w = mx > 0 ? mx / 127.0 : 1.0;
-      for (int i = 0; i < l.in; ++i)
-        w[static_cast<std::size_t>(o) * l.in + i] = static_cast<std::int8_t>(std::clamp<long>(std::lround(eff(i) / s_w), -127, 127));
+      double s_w = mx > 0 ? mx / w_max : 1.0;
+      // The bias is int32 in accumulator steps s_in s_w: a coarser weight step where a
+      // fine one would overflow it (int16 weights only, in practice).
+      const double b_limit = std::ldexp(1.0, 30);
+      if (std::fabs(l.b[o]) / (s_in * s_w) > b_limit) {
+        s_w = std::fabs(l.b[o]) / (s_in * b_limit);
+        ++coarsened_channels;
+      }
+      double bound = 0;  // worst |accumulator| with every input at +-32767
+      for (int i = 0; i < l.in; ++i) {
+        const long qw = std::clamp<long>(std::lround(eff(i) / s_w), -w_max, w_max);
+        if (wide)
+          w16[static_cast<std::size_t>(o) * l.in + i] = static_cast<std::int16_t>(qw);
+        else
+          w[static_cast<std::size_t>(o) * l.in + i] = static_cast<std::int8_t>(qw);
+        bound += 32767.0 * static_cast<double>(std::labs(qw));
+      }
       b[static_cast<std::size_t>(o)] = round_i32(l.b[o] / (s_in * s_w));
-      const auto ms = quantize_multiplier(s_in * s_w / s_out, &saturated);
-      rq[2 * static_cast<std::size_t>(o)] = ms.first;
-      rq[2 * static_cast<std::size_t>(o) + 1] = ms.second;
+      bound += std::fabs(static_cast<double>(b[static_cast<std::size_t>(o)]));
+      int pre = 0;  // int16 weights: int64 accumulator / 2^pre fits int32
+      while (wide && bound / std::ldexp(1.0, pre) >= 2147483647.0 - 1.0) ++pre;
+      const auto ms = quantize_multiplier(s_in * s_w * std::ldexp(1.0, pre) / s_out, &saturated);
+      rq[cols * static_cast<std::size_t>(o)] = ms.first;
+      rq[cols * static_cast<std::size_t>(o) + 1] = ms.second;
+      if (wide) rq[cols * static_cast<std::size_t>(o) + 2] = pre;
     }
-    tensors[l.id] = bytes_of(w);
+    tensors[l.id] = wide ? bytes_of(w16) : bytes_of(w);
     tensors[static_cast<TensorId>(static_cast<int>(l.id) + 1)] = bytes_of(b);
     tensors[rq_id] = bytes_of(rq);
   }
@@ -242,8 +291,8 @@ struct Builder {
   void hidden(const FLayer& l, TensorId rq_id, TensorId lut_id, int eps_slot, double s_in, const HiddenStats& st,
               double rms_eps, double* s_a_out, int split = -1, double column_ratio = 1.0) {
     const bool wide = activation_bits == 16;
-    const double s_h = step_of(st.h, 32767, 1.25), s_t = step_of(st.t, 32767, 1.1),
-                 s_a = step_of(st.a, wide ? 32767 : 127, 1.0);
+    const double s_h = step_of(st.h, 32767, 1.25, percentile), s_t = step_of(st.t, 32767, 1.1, percentile),
+                 s_a = step_of(st.a, wide ? 32767 : 127, 1.0, percentile);
     linear(l, rq_id, s_in, s_h, split, column_ratio);
     const double s_g = gamma(l.g, l.out, static_cast<TensorId>(static_cast<int>(l.id) + 2));
     qp[static_cast<std::size_t>(eps_slot)] = round_i32(rms_eps / (s_h * s_h));
@@ -319,6 +368,12 @@ bool quantize_jepa(const ModelView& fm, const sim::DemoSet& calib, const Quantiz
     return false;
   }
   b.activation_bits = opt.activation_bits;
+  if (opt.weight_bits != 8 && opt.weight_bits != 16) {
+    *error = "weight bits must be 8 or 16";
+    return false;
+  }
+  b.weight_bits = opt.weight_bits;
+  b.percentile = opt.calib_percentile;
   b.qp[kQpActivationBits] = opt.activation_bits;
   b.qp[kQpLatentBits] = opt.latent_bits;
   const double s_obs = step_of(c.obs, 32767, 1.25), s_act = step_of(c.act, 32767, 1.25);
@@ -329,9 +384,10 @@ bool quantize_jepa(const ModelView& fm, const sim::DemoSet& calib, const Quantiz
   const int z_max = opt.latent_bits == 16 ? 32767 : 127;
   // The encoder's embedding follows the activations, the action embedding the latent
   // (it shares the predictor's input with z: one step scale).
-  const double s_e = step_of(c.embed, opt.activation_bits == 16 ? 32767 : 127, 1.0);
-  const double s_ea = step_of(c.action_embed, z_max, 1.0);
-  const double s_vl = step_of(c.latent_in, 32767, 1.25), s_vp = step_of(c.pred_ln_in, 32767, 1.25);
+  const double pc = opt.calib_percentile;
+  const double s_e = step_of(c.embed, opt.activation_bits == 16 ? 32767 : 127, 1.0, pc);
+  const double s_ea = step_of(c.action_embed, z_max, 1.0, pc);
+  const double s_vl = step_of(c.latent_in, 32767, 1.25, pc), s_vp = step_of(c.pred_ln_in, 32767, 1.25, pc);
   const double s_z = step_of(c.z, z_max, opt.latent_headroom);
   const double q16 = std::ldexp(1.0, -kQInputFracBits);
   b.set_multiplier(kQpObsMultiplier, kQpObsShift, q16 / s_obs);
@@ -355,12 +411,13 @@ bool quantize_jepa(const ModelView& fm, const sim::DemoSet& calib, const Quantiz
   std::memcpy(&bits, &zf, sizeof bits);
   b.qp[kQpLatentScaleBits] = static_cast<std::int32_t>(bits);
 
-  const std::size_t size = model_file_size(ModelKind::kJepaInt8, fm.dims, metadata_json.size());
+  const std::uint32_t layout = opt.weight_bits == 16 ? kFlagInt16Weights : 0u;
+  const std::size_t size = model_file_size(ModelKind::kJepaInt8, fm.dims, metadata_json.size(), layout);
   file->assign(size + 16, 0);
   std::size_t written = 0;
   const Error e = write_model_raw(ModelKind::kJepaInt8, fm.dims, fm.rms_eps, fm.ln_eps, fill_from, &b, file->data(),
                                   file->size(), &written, metadata_json.empty() ? nullptr : metadata_json.data(),
-                                  metadata_json.size());
+                                  metadata_json.size(), layout);
   if (e != Error::kOk) {
     *error = error_name(e);
     return false;
@@ -368,6 +425,7 @@ bool quantize_jepa(const ModelView& fm, const sim::DemoSet& calib, const Quantiz
   file->resize(written);
   rep.latent_scale = s_z;
   rep.saturated_multipliers = b.saturated;
+  rep.coarsened_channels = b.coarsened_channels;
   *report = rep;
   return true;
 }
@@ -375,20 +433,28 @@ bool quantize_jepa(const ModelView& fm, const sim::DemoSet& calib, const Quantiz
 namespace {
 template <class L>
 void round_to_grid(float* z, int dim, double step) {
+  if (std::is_same<L, float>::value) return;
   const double qmax = sizeof(L) == 1 ? 127.0 : 32767.0;
   for (int i = 0; i < dim; ++i)
     z[i] = static_cast<float>(std::clamp(std::round(z[i] / step), -qmax, qmax) * step);
 }
 }  // namespace
 
+using MeasureCaps = Capacity<32, 64, 16, 128, 512, 1024>;
+double step_of_model(const JepaModel<MeasureCaps>&) { return 1.0; }
 template <class L>
+double step_of_model(const JepaQuantModel<MeasureCaps, L>& m) { return m.latent_scale(); }
+
+template <class QM>
 bool measure_impl(const ModelView& float_model, const ModelView& int8_model, const ModelView& policy_view,
                   const sim::DemoSet& demos, int candidates, std::uint64_t seed, AgreementReport* report,
                   std::string* error) {
   // Pools on the heap: host tool, paper-size capacities.
-  using Caps = Capacity<32, 64, 16, 128, 512, 1024>;
+  using Caps = MeasureCaps;
+  using L = typename ModelLatent<QM>::type;
+  constexpr bool kFloat = std::is_same<L, float>::value;
   auto fm = std::make_unique<JepaModel<Caps>>();
-  auto qm = std::make_unique<JepaQuantModel<Caps, L>>();
+  auto qm = std::make_unique<QM>();
   auto fpool = std::make_unique<CandidatePool<Caps, float>>();
   auto qpool = std::make_unique<CandidatePool<Caps, L>>();
   auto gpool = std::make_unique<CandidatePool<Caps, float>>();
@@ -405,7 +471,7 @@ bool measure_impl(const ModelView& float_model, const ModelView& int8_model, con
     *error = "demonstrations, candidates or chunk length do not fit";
     return false;
   }
-  const double s_z = qm->latent_scale();
+  const double s_z = step_of_model(*qm);
   AgreementReport r;
   Pcg32 rng(seed);
   std::vector<float> chunks(static_cast<std::size_t>(candidates) * h * a_dim);
@@ -446,7 +512,7 @@ bool measure_impl(const ModelView& float_model, const ModelView& int8_model, con
       // dream step: what an int8 latent alone costs, whatever the rest of the network.
       *gpool = *fpool;
       for (int n = 0; n < candidates; ++n) round_to_grid<L>(gpool->phase(0) + n * Caps::kMaxLatent, dim, s_z);
-      for (int k = 0; k + 1 < h; ++k) {
+      for (int k = 0; k + 1 < h && !kFloat; ++k) {
         fm->predict(candidates, gpool->phase(k), Caps::kMaxLatent, gpool->action(0, k), Caps::kMaxChunk * Caps::kMaxAction,
                     gpool->phase(k + 1), Caps::kMaxLatent);
         for (int n = 0; n < candidates; ++n) round_to_grid<L>(gpool->phase(k + 1) + n * Caps::kMaxLatent, dim, s_z);
@@ -472,8 +538,9 @@ bool measure_impl(const ModelView& float_model, const ModelView& int8_model, con
         float zg[Caps::kMaxLatent];
         std::memcpy(zg, zf, sizeof(float) * dim);
         round_to_grid<L>(zg, dim, s_z);
-        r.grid_agreeing += mf.chosen == match_latent(zg, gpool->phase(k), Caps::kMaxLatent, candidates, dim,
-                                                     Selection::kNearestL2, rng).chosen;
+        if (!kFloat)
+          r.grid_agreeing += mf.chosen == match_latent(zg, gpool->phase(k), Caps::kMaxLatent, candidates, dim,
+                                                       Selection::kNearestL2, rng).chosen;
         double best = 1e300, second = 1e300;
         for (int n = 0; n < candidates; ++n) {
           const double d = std::sqrt(kernels::squared_distance(zf, fpool->latent(n, k), dim));
@@ -486,6 +553,8 @@ bool measure_impl(const ModelView& float_model, const ModelView& int8_model, con
         }
         ++r.ticks;
         r.agreeing += mf.chosen == mq.chosen;
+        r.gap_rel.push_back(static_cast<float>((second - best) / std::max(best, 1e-30)));
+        r.agree.push_back(mf.chosen == mq.chosen ? 1 : 0);
         if (second - best > s_z) {
           ++r.clear_ticks;
           r.clear_agreeing += mf.chosen == mq.chosen;
@@ -506,10 +575,86 @@ bool measure_impl(const ModelView& float_model, const ModelView& int8_model, con
 bool measure_agreement(const ModelView& float_model, const ModelView& int8_model, const ModelView& policy_view,
                        const sim::DemoSet& demos, int candidates, std::uint64_t seed, AgreementReport* report,
                        std::string* error) {
+  if (int8_model.kind == ModelKind::kJepa)
+    return measure_impl<JepaModel<MeasureCaps>>(float_model, int8_model, policy_view, demos, candidates, seed, report,
+                                                error);
   const std::int32_t* qp = int8_model.tensor_i32(TensorId::kQParams);
   if (qp != nullptr && qp[kQpLatentBits] == 16)
-    return measure_impl<std::int16_t>(float_model, int8_model, policy_view, demos, candidates, seed, report, error);
-  return measure_impl<std::int8_t>(float_model, int8_model, policy_view, demos, candidates, seed, report, error);
+    return measure_impl<JepaQuantModel<MeasureCaps, std::int16_t>>(float_model, int8_model, policy_view, demos,
+                                                                   candidates, seed, report, error);
+  return measure_impl<JepaQuantModel<MeasureCaps, std::int8_t>>(float_model, int8_model, policy_view, demos, candidates,
+                                                                seed, report, error);
+}
+
+std::string gap_histogram(const AgreementReport& r) {
+  static const double kEdges[] = {1e-4, 1e-3, 3e-3, 1e-2, 3e-2, 1e-1, 1e300};
+  std::size_t all[7] = {}, dis[7] = {};
+  for (std::size_t t = 0; t < r.gap_rel.size(); ++t) {
+    int b = 0;
+    while (r.gap_rel[t] >= kEdges[b]) ++b;
+    ++all[b];
+    dis[b] += r.agree[t] == 0 ? 1 : 0;
+  }
+  std::string out = "float margin (d_2nd - d_best) / d_best: ticks, disagreeing\n";
+  double lo = 0;
+  char line[160];
+  for (int b = 0; b < 7; ++b) {
+    std::snprintf(line, sizeof line, "  [%g, %s): %zu, %zu\n", lo, b == 6 ? "inf" : std::to_string(kEdges[b]).c_str(),
+                  all[b], dis[b]);
+    out += line;
+    lo = kEdges[b];
+  }
+  return out;
+}
+
+namespace {
+const char* const kLinearNames[] = {"enc0", "enc1", "proj0", "proj1", "act0", "act1", "pred0", "pred1", "pred2"};
+const TensorId kLinearIds[] = {TensorId::kEncW0, TensorId::kEncW1, TensorId::kProjW0, TensorId::kProjW1,
+                               TensorId::kActW0, TensorId::kActW1, TensorId::kPredW0, TensorId::kPredW1,
+                               TensorId::kPredW2};
+struct RoundCtx {
+  const ModelView* v;
+  int bits;
+  bool layer[9];
+};
+void round_fill(void* ctx, const TensorSpec& spec, float* dst) {
+  const auto* c = static_cast<const RoundCtx*>(ctx);
+  const float* src = c->v->tensor(spec.id);
+  const std::size_t n = static_cast<std::size_t>(spec.rows) * spec.cols;
+  std::memcpy(dst, src, n * sizeof(float));
+  for (int l = 0; l < 9; ++l) {
+    if (spec.id != kLinearIds[l] || !c->layer[l]) continue;
+    const double qmax = c->bits == 16 ? 32767.0 : 127.0;
+    for (std::uint32_t o = 0; o < spec.rows; ++o) {
+      double mx = 0;
+      for (std::uint32_t i = 0; i < spec.cols; ++i) mx = std::max(mx, std::fabs(static_cast<double>(src[o * spec.cols + i])));
+      const double s = mx > 0 ? mx / qmax : 1.0;
+      for (std::uint32_t i = 0; i < spec.cols; ++i)
+        dst[o * spec.cols + i] = static_cast<float>(std::round(src[o * spec.cols + i] / s) * s);
+    }
+  }
+}
+}  // namespace
+
+bool round_weights(const ModelView& fm, int bits, const std::string& layers, std::vector<std::uint8_t>* file,
+                   std::string* error) {
+  if (fm.kind != ModelKind::kJepa) {
+    *error = "the float model is not a JEPA model (kind 1)";
+    return false;
+  }
+  RoundCtx c{&fm, bits, {}};
+  for (int l = 0; l < 9; ++l)
+    c.layer[l] = layers == "all" || ("," + layers + ",").find(std::string(",") + kLinearNames[l] + ",") != std::string::npos;
+  file->assign(model_file_size(ModelKind::kJepa, fm.dims) + 16, 0);
+  std::size_t written = 0;
+  const Error e = write_model(ModelKind::kJepa, fm.dims, fm.rms_eps, fm.ln_eps, round_fill, &c, file->data(),
+                              file->size(), &written);
+  if (e != Error::kOk) {
+    *error = error_name(e);
+    return false;
+  }
+  file->resize(written);
+  return true;
 }
 
 }  // namespace quant

@@ -25,6 +25,12 @@ struct QuantizeOptions {
   int activation_bits = 8;
   // The latent (pools, matcher, the predictor's input) and the action embedding: 8 or 16.
   int latent_bits = 8;
+  // Weights: 8 (int8, int32 accumulators) or 16 (int16 per output channel, int64
+  // accumulators; the file's weight tensors are int16, kFlagInt16Weights).
+  int weight_bits = 8;
+  // Activation domains' steps from this percentile of |value| over the calibration
+  // samples (100: the maximum). The latent keeps its maximum (one grid for every dream).
+  double calib_percentile = 100.0;
 };
 
 struct QuantizeReport {
@@ -32,6 +38,7 @@ struct QuantizeReport {
   std::size_t predict_samples = 0;
   double latent_scale = 0.0;   // the one latent step s_z
   int saturated_multipliers = 0;  // ratios outside the representable shift range
+  int coarsened_channels = 0;     // weight steps widened so that the int32 bias fits
 };
 
 // float model view (kind 1) + demonstrations -> int8 model file bytes (kind 4).
@@ -54,10 +61,26 @@ struct AgreementReport {
   int chunk = 0;
   double dream_rel_error_first = 0.0;  // dreams one step ahead (phase 1)
   double dream_rel_error_last = 0.0;   // dreams chunk - 1 steps ahead
+  // Per tick: the float model's best-vs-second margin relative to the best distance,
+  // (d_2nd - d_best) / d_best, and whether the two models agreed (gap_histogram()).
+  std::vector<float> gap_rel;
+  std::vector<std::uint8_t> agree;
 };
+// int8_model may also be a float JEPA (kind 1): then it is compared as it is (no grid).
 bool measure_agreement(const ModelView& float_model, const ModelView& int8_model, const ModelView& policy,
                        const sim::DemoSet& demos, int candidates, std::uint64_t seed, AgreementReport* report,
                        std::string* error);
+
+// The distribution of the float model's relative margin on all ticks and on the
+// disagreeing ones, as text (one line per bin).
+std::string gap_histogram(const AgreementReport& r);
+
+// Diagnostic (host only): a float JEPA file (kind 1) whose Linear weights in `layers`
+// (comma-separated: enc0,enc1,proj0,proj1,act0,act1,pred0,pred1,pred2 or "all") are
+// rounded per output channel to a `bits`-bit symmetric grid, everything else float:
+// measure_agreement() of this file against the original isolates the weights' share.
+bool round_weights(const ModelView& float_model, int bits, const std::string& layers,
+                   std::vector<std::uint8_t>* file, std::string* error);
 
 }  // namespace quant
 }  // namespace dc

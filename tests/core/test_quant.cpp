@@ -153,6 +153,61 @@ TEST_CASE("int8 linear: the build's twin equals the reference; the reference is 
   }
 }
 
+TEST_CASE("int16-weight linear: the build's twin equals the reference; the reference is within a step of double") {
+  Pcg32 rng(5);
+  alignas(16) static std::int16_t w[96 * 80];  // aligned: the Cortex-M7 twin's LDRD path
+  alignas(16) static std::int16_t x[7 * 96], y[7 * 96], y_ref[7 * 96];
+  static std::int32_t b[96], rq[3 * 96];
+  const int shapes[][3] = {{1, 1, 1}, {5, 3, 2}, {33, 17, 7}, {96, 80, 7}, {64, 64, 3}, {16, 13, 1}, {40, 6, 5}};
+  for (const auto& s : shapes) {
+    const int out = s[0], in = s[1], n = s[2];
+    for (int t = 0; t < 4; ++t) {
+      const bool extreme = t == 3;  // every weight and input at +-32767: the widest accumulator
+      for (int i = 0; i < out * in; ++i)
+        w[i] = static_cast<std::int16_t>(extreme ? (i % 3 == 0 ? -32767 : 32767) : random_i32(rng, -32767, 32767));
+      for (int i = 0; i < n * 96; ++i)
+        x[i] = static_cast<std::int16_t>(extreme ? (i % 3 == 0 ? -32767 : 32767) : random_i32(rng, -32767, 32767));
+      for (int o = 0; o < out; ++o) {
+        b[o] = random_i32(rng, -100000000, 100000000);
+        rq[3 * o] = q::kMinMultiplier + static_cast<std::int32_t>(rng.next() >> 2);
+        rq[3 * o + 1] = random_i32(rng, -12, 0);
+        rq[3 * o + 2] = random_i32(rng, t == 0 ? 0 : 8, 16);
+      }
+      q::linear(w, b, rq, out, in, x, 96, n, y, 96, -32767, 32767);
+      q::linear_reference(w, b, rq, out, in, x, 96, n, y_ref, 96, -32767, 32767);
+#if defined(__x86_64__)
+      static std::int16_t y_sse2[7 * 96];
+      q::linear_sse2(w, b, rq, out, in, x, 96, n, y_sse2, 96, -32767, 32767);
+#endif
+      for (int r = 0; r < n; ++r)
+        for (int o = 0; o < out; ++o) {
+          REQUIRE(y[r * 96 + o] == y_ref[r * 96 + o]);
+#if defined(__x86_64__)
+          REQUIRE(y_sse2[r * 96 + o] == y_ref[r * 96 + o]);
+#endif
+          double acc = b[o];
+          for (int i = 0; i < in; ++i) acc += static_cast<double>(w[o * in + i]) * x[r * 96 + i];
+          acc = std::ldexp(acc, -rq[3 * o + 2]);
+          acc = acc > 2147483647.0 ? 2147483647.0 : (acc < -2147483648.0 ? -2147483648.0 : acc);
+          double want = acc * (rq[3 * o] / 2147483648.0) * std::ldexp(1.0, rq[3 * o + 1]);
+          want = want > 32767 ? 32767 : (want < -32767 ? -32767 : want);
+          REQUIRE(std::fabs(y_ref[r * 96 + o] - want) <= 1.5);
+        }
+    }
+  }
+}
+
+TEST_CASE("fixed point: narrowing an int64 accumulator rounds ties away from zero and saturates") {
+  CHECK(q::rounding_narrow_i64(5, 1) == 3);
+  CHECK(q::rounding_narrow_i64(-5, 1) == -3);
+  CHECK(q::rounding_narrow_i64(7, 0) == 7);
+  CHECK(q::rounding_narrow_i64(-(std::int64_t{3} << 29), 1) == -(3 << 28));
+  CHECK(q::rounding_narrow_i64(-(std::int64_t{3} << 31), 1) == INT32_MIN);
+  CHECK(q::rounding_narrow_i64(std::int64_t{1} << 40, 8) == INT32_MAX);
+  CHECK(q::rounding_narrow_i64(-(std::int64_t{1} << 40), 8) == INT32_MIN);
+  CHECK(q::rounding_narrow_i64((std::int64_t{1} << 40) + (std::int64_t{1} << 15), 16) == (1 << 24) + 1);
+}
+
 TEST_CASE("SiLU table: interpolation between entries, rounded and clamped to int8") {
   static std::int16_t lut[q::kSiluLutSize];
   // Entries hold 128 x the int8 output: y = t / 512.
@@ -358,12 +413,63 @@ TEST_CASE("int8 model file: one named error per bad quantization value") {
 // The golden run: a seeded int8 model, integer-derived inputs and an integer plant, the
 // execution cycle for 8 replanning cycles. The hash covers every encoded latent, every
 // dream of every pool and every selection; all presets must reproduce it.
+// The seeded file with int16 weights (kFlagInt16Weights): w16 = 256 w8 + a seeded low
+// byte, bias x 256, pre-shift 8, so the activations stay in the seeded ranges and the
+// low bytes and the narrowing's rounding change every result.
+struct WideFromInt8 {
+  const ModelView* v;
+  Pcg32 rng;
+};
+void fill_wide(void* ctx, const TensorSpec& spec, void* dst) {
+  auto* c = static_cast<WideFromInt8*>(ctx);
+  const ModelView& v = *c->v;
+  const TensorSpec* src = v.spec(spec.id);
+  const std::uint8_t* bytes = nullptr;
+  for (int i = 0; i < v.tensor_count; ++i)
+    if (v.specs[i].id == spec.id) bytes = v.bytes[i];
+  const std::size_t count = static_cast<std::size_t>(spec.rows) * spec.cols;
+  const char* name = tensor_name(spec.id);
+  if (std::strstr(name, ".rq") != nullptr) {
+    auto* rq = static_cast<std::int32_t*>(dst);
+    const auto* r8 = reinterpret_cast<const std::int32_t*>(bytes);
+    for (std::uint32_t o = 0; o < spec.rows; ++o) {
+      rq[3 * o] = r8[2 * o];
+      rq[3 * o + 1] = r8[2 * o + 1];
+      rq[3 * o + 2] = 8;
+    }
+  } else if (spec.dtype == DType::kI16 && src->dtype == DType::kI8) {
+    auto* w = static_cast<std::int16_t*>(dst);
+    const auto* w8 = reinterpret_cast<const std::int8_t*>(bytes);
+    for (std::size_t i = 0; i < count; ++i) {
+      const std::int32_t v16 = w8[i] * 256 + random_i32(c->rng, -128, 127);
+      w[i] = static_cast<std::int16_t>(v16 < -32767 ? -32767 : (v16 > 32767 ? 32767 : v16));
+    }
+  } else if (std::strstr(name, ".b") != nullptr && std::strstr(name, "ln.") == nullptr && spec.cols == 1 &&
+             spec.dtype == DType::kI32 && spec.id != TensorId::kQParams) {
+    auto* b = static_cast<std::int32_t*>(dst);
+    const auto* b8 = reinterpret_cast<const std::int32_t*>(bytes);
+    for (std::size_t i = 0; i < count; ++i) b[i] = b8[i] * 256;
+  } else {
+    std::memcpy(dst, bytes, count * dtype_size(spec.dtype));
+  }
+}
+
+alignas(16) std::uint8_t g_wide_file[96 * 1024];
+
 template <class Model, class Cycle>
-std::uint32_t golden_run(Model& model, Cycle& cycle, int latent_bits) {
+std::uint32_t golden_run(Model& model, Cycle& cycle, int latent_bits, bool wide_weights = false) {
   using L = typename Model::Latent;
   constexpr int kN = 6, kH = 8, kS = 6, kObs = 12, kAct = 3;
-  const std::size_t n = test::make_int8_seeded_model(test::small_jepa_dims(), 77, g_file, sizeof g_file, latent_bits);
+  std::size_t n = test::make_int8_seeded_model(test::small_jepa_dims(), 77, g_file, sizeof g_file, latent_bits);
   REQUIRE(parse_model(ByteSpan{g_file, n}, &g_view) == Error::kOk);
+  if (wide_weights) {
+    WideFromInt8 ctx{&g_view, Pcg32(78)};
+    n = 0;
+    REQUIRE(write_model_raw(ModelKind::kJepaInt8, g_view.dims, g_view.rms_eps, g_view.ln_eps, fill_wide, &ctx,
+                            g_wide_file, sizeof g_wide_file, &n, nullptr, 0, kFlagInt16Weights) == Error::kOk);
+    REQUIRE(parse_model(ByteSpan{g_wide_file, n}, &g_view) == Error::kOk);
+    REQUIRE(g_view.tensor_i16(TensorId::kPredW1) != nullptr);
+  }
   REQUIRE(model.bind(g_view) == Error::kOk);
   CycleConfig c;
   c.candidates = kN;
@@ -418,8 +524,8 @@ std::uint32_t golden_run(Model& model, Cycle& cycle, int latent_bits) {
       state[i] = state[i] * 7 / 8 + u / 4 + ((t + i) % 7) * 16 - 48;
     }
   }
-  std::printf("golden hash, int%d latent: 0x%08x (%d matched ticks, %d with distinct dreams)\n", latent_bits,
-              static_cast<unsigned>(h), matched, distinct);
+  std::printf("golden hash, int%d latent, int%d weights: 0x%08x (%d matched ticks, %d with distinct dreams)\n",
+              latent_bits, wide_weights ? 16 : 8, static_cast<unsigned>(h), matched, distinct);
   CHECK(matched == 8 * kS - 1);
   CHECK(exact == matched);
   CHECK(distinct > matched / 2);  // the dreams really differ: the hash is not of a constant
@@ -437,4 +543,32 @@ TEST_CASE("golden: int16-latent dreams and selections hash the same on every tar
   CHECK(golden_run(g_model16, g_cycle16, 16) == 0x2c6fcbcau);
   // The file's latent bits decide the model type.
   CHECK(g_model.bind(g_view) == Error::kWrongModelKind);
+}
+
+TEST_CASE("golden: int16-weight, int16-latent dreams and selections hash the same on every target") {
+  CHECK(golden_run(g_model16, g_cycle16, 16, true) == 0x010f6497u);
+}
+
+TEST_CASE("int16-weight model file: named errors for the pre-shift and the flag") {
+  WideFromInt8 ctx{&g_view, Pcg32(78)};
+  std::size_t n = test::make_int8_seeded_model(test::small_jepa_dims(), 77, g_file, sizeof g_file, 16);
+  REQUIRE(parse_model(ByteSpan{g_file, n}, &g_view) == Error::kOk);
+  REQUIRE(write_model_raw(ModelKind::kJepaInt8, g_view.dims, g_view.rms_eps, g_view.ln_eps, fill_wide, &ctx,
+                          g_wide_file, sizeof g_wide_file, &n, nullptr, 0, kFlagInt16Weights) == Error::kOk);
+  ModelView v;
+  REQUIRE(parse_model(ByteSpan{g_wide_file, n}, &v) == Error::kOk);
+  const TensorSpec* rq = v.spec(TensorId::kQPredRq1);
+  REQUIRE(rq != nullptr);
+  CHECK(rq->cols == 3);
+  const std::size_t off = static_cast<std::size_t>(reinterpret_cast<const std::uint8_t*>(v.tensor_i32(TensorId::kQPredRq1)) - g_wide_file);
+  put_i32(g_wide_file + off + 8, q::kMaxPreShift + 1);
+  reseal(g_wide_file, n);
+  CHECK(parse_model(ByteSpan{g_wide_file, n}, &v) == Error::kBadRequantShift);
+  put_i32(g_wide_file + off + 8, -1);
+  reseal(g_wide_file, n);
+  CHECK(parse_model(ByteSpan{g_wide_file, n}, &v) == Error::kBadRequantShift);
+  // The flag belongs to kind 4 only.
+  CHECK(write_model_raw(ModelKind::kJepa, g_view.dims, 1e-6f, 1e-5f, fill_wide, &ctx, g_wide_file,
+                        sizeof g_wide_file, &n, nullptr, 0, kFlagInt16Weights) == Error::kUnsupportedVersion);
+  CHECK(model_file_size(ModelKind::kJepa, g_view.dims, 0, kFlagInt16Weights) == 0);
 }

@@ -23,8 +23,11 @@ constexpr std::size_t kTensorAlign = 16;
 constexpr int kMaxTensors = 48;
 // Header flags. Bit 0: a metadata block follows the last tensor (docs/model-format.md):
 // its bytes (UTF-8 JSON by convention: the training config), then a u32 length, then the
-// CRC. Any other bit is refused.
+// CRC. Bit 1 (kind 4 only): every Linear weight is int16 per output channel and its
+// requantization row is (multiplier, shift, pre-shift): the int64 accumulator is first
+// divided by 2^pre-shift (docs/quantization.md). Any other bit is refused.
 constexpr std::uint32_t kFlagMetadata = 1u;
+constexpr std::uint32_t kFlagInt16Weights = 2u;
 
 enum class ModelKind : std::uint16_t {
   kJepa = 1,  // LeWM / EB-JEPA: deterministic latent, SPEC section 2
@@ -125,7 +128,8 @@ constexpr int kQInputFracBits = 16;  // float inputs enter as Q16.16
 
 // The tensors a kind needs, in file order, with shapes derived from the dimensions.
 // Returns the count, or -1 with *err set for an unknown kind or unusable dimensions.
-int expected_tensors(ModelKind kind, const ModelDims& dims, TensorSpec* out, Error* err);
+// `flags`: the header's layout flags (kFlagInt16Weights changes kind 4's weight tensors).
+int expected_tensors(ModelKind kind, const ModelDims& dims, TensorSpec* out, Error* err, std::uint32_t flags = 0);
 
 struct ModelView {
   ModelKind kind = ModelKind::kJepa;
@@ -158,10 +162,13 @@ using TensorFill = void (*)(void* ctx, const TensorSpec& spec, float* dst);
 using TensorFillRaw = void (*)(void* ctx, const TensorSpec& spec, void* dst);
 Error write_model_raw(ModelKind kind, const ModelDims& dims, float rms_eps, float ln_eps,
                       TensorFillRaw fill, void* ctx, std::uint8_t* out, std::size_t capacity,
-                      std::size_t* written, const char* metadata = nullptr, std::size_t metadata_size = 0);
+                      std::size_t* written, const char* metadata = nullptr, std::size_t metadata_size = 0,
+                      std::uint32_t layout_flags = 0);
 
-// metadata_size > 0 adds the metadata block (and sets kFlagMetadata).
-std::size_t model_file_size(ModelKind kind, const ModelDims& dims, std::size_t metadata_size = 0);
+// metadata_size > 0 adds the metadata block (and sets kFlagMetadata). layout_flags:
+// kFlagInt16Weights (kind 4) or 0.
+std::size_t model_file_size(ModelKind kind, const ModelDims& dims, std::size_t metadata_size = 0,
+                            std::uint32_t layout_flags = 0);
 Error write_model(ModelKind kind, const ModelDims& dims, float rms_eps, float ln_eps,
                   TensorFill fill, void* ctx, std::uint8_t* out, std::size_t capacity,
                   std::size_t* written, const char* metadata = nullptr, std::size_t metadata_size = 0);

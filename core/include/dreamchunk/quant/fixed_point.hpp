@@ -57,6 +57,20 @@ inline std::int32_t multiply_by_quantized_multiplier(std::int32_t x, std::int32_
   return rounding_divide_by_pot(saturating_rounding_doubling_high_mul(x, m), -shift);
 }
 
+// int16 weights: the int64 accumulator is narrowed to int32 by round(acc / 2^pre_shift)
+// before the requantization; the quantizer picks the smallest pre-shift for which the
+// worst case of the channel fits.
+constexpr int kMaxPreShift = 32;
+
+// round(x / 2^exponent) of an int64, ties away from zero, saturated to the int32 range;
+// 0 <= exponent <= kMaxPreShift.
+inline std::int32_t rounding_narrow_i64(std::int64_t x, int exponent) {
+  const std::int64_t mask = (std::int64_t{1} << exponent) - 1;
+  const std::int64_t remainder = x & mask;
+  const std::int64_t threshold = (mask >> 1) + (x < 0 ? 1 : 0);
+  return saturate_i32((x >> exponent) + (remainder > threshold ? 1 : 0));
+}
+
 inline bool valid_multiplier(std::int32_t m, std::int32_t shift) {
   return m >= kMinMultiplier && shift >= kMinShift && shift <= kMaxShift;
 }

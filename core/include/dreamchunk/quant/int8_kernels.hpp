@@ -30,12 +30,23 @@ void linear(const std::int8_t* W, const std::int32_t* bias, const std::int32_t* 
 void linear_reference(const std::int8_t* W, const std::int32_t* bias, const std::int32_t* requant,
                       int out, int in, const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy,
                       std::int32_t lo, std::int32_t hi);
+// int16 weights (kFlagInt16Weights): the same with an exact int64 accumulator and
+// requant rows of three, (multiplier, shift, pre-shift):
+// Y[r][o] = clamp(MBQM(rounding_narrow_i64(bias[o] + sum_i W[o][i] X[r][i], pre), M, shift), lo, hi).
+void linear(const std::int16_t* W, const std::int32_t* bias, const std::int32_t* requant, int out,
+            int in, const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy, std::int32_t lo,
+            std::int32_t hi);
+void linear_reference(const std::int16_t* W, const std::int32_t* bias, const std::int32_t* requant,
+                      int out, int in, const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy,
+                      std::int32_t lo, std::int32_t hi);
 // The name of the twin linear() runs on this build ("reference", "sse2", "avx2", "neon",
 // "m7-smlad").
 const char* linear_variant();
 #if defined(__x86_64__)
 // x86-64 runs AVX2 where the CPU has it: the SSE2 twin stays reachable for its test.
 void linear_sse2(const std::int8_t* W, const std::int32_t* bias, const std::int32_t* requant, int out, int in,
+                 const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy, std::int32_t lo, std::int32_t hi);
+void linear_sse2(const std::int16_t* W, const std::int32_t* bias, const std::int32_t* requant, int out, int in,
                  const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy, std::int32_t lo, std::int32_t hi);
 #endif
 

@@ -21,7 +21,8 @@
 namespace dc {
 
 struct Int8DenseLayer {
-  const std::int8_t* w = nullptr;
+  const std::int8_t* w = nullptr;     // int8 weights, or
+  const std::int16_t* w16 = nullptr;  // int16 weights (kFlagInt16Weights; requant rows of 3)
   const std::int32_t* b = nullptr;
   const std::int32_t* rq = nullptr;   // out x (multiplier, shift)
   const std::int16_t* norm = nullptr;  // RMSNorm gamma (int16) or null
@@ -33,6 +34,7 @@ struct Int8DenseLayer {
   bool bind(const ModelView& v, TensorId weight, TensorId requant, TensorId table) {
     const auto id = static_cast<int>(weight);
     w = v.tensor_i8(weight);
+    w16 = v.tensor_i16(weight);
     b = v.tensor_i32(static_cast<TensorId>(id + 1));
     rq = v.tensor_i32(requant);
     const bool with_norm = table != TensorId::kTensorIdEnd;
@@ -42,18 +44,21 @@ struct Int8DenseLayer {
     if (s == nullptr) return false;
     out = static_cast<int>(s->rows);
     in = static_cast<int>(s->cols);
-    return w != nullptr && b != nullptr && rq != nullptr && (!with_norm || (norm != nullptr && lut != nullptr));
+    return (w != nullptr || w16 != nullptr) && b != nullptr && rq != nullptr && (!with_norm || (norm != nullptr && lut != nullptr));
   }
 
   // Y = requant(W X + b), clamped to [lo, hi].
   void apply(const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy, std::int32_t lo,
              std::int32_t hi) const {
-    q::linear(w, b, rq, out, in, X, ldx, n, Y, ldy, lo, hi);
+    if (w16 != nullptr)
+      q::linear(w16, b, rq, out, in, X, ldx, n, Y, ldy, lo, hi);
+    else
+      q::linear(w, b, rq, out, in, X, ldx, n, Y, ldy, lo, hi);
   }
 
-  // Y = SiLU(RMSNorm(W X + b)) in the int8 range.
+  // Y = SiLU(RMSNorm(W X + b)) in the activations' range.
   void apply_norm_silu(const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy) const {
-    q::linear(w, b, rq, out, in, X, ldx, n, Y, ldy, -32767, 32767);
+    apply(X, ldx, n, Y, ldy, -32767, 32767);
     q::rms_norm_silu(Y, ldy, n, out, norm, np, lut);
   }
 };
