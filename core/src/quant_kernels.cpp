@@ -56,8 +56,8 @@ std::int32_t silu_lut(std::int32_t t, const std::int16_t* lut, std::int32_t frac
   return clamp_i32(rounding_divide_by_pot(v, 8 + frac_bits), -out_max, out_max);
 }
 
-void rms_norm_silu(std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
-                   const NormParams& p, const std::int16_t* lut) {
+void rms_norm_silu_reference(std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
+                             const NormParams& p, const std::int16_t* lut) {
   for (int r = 0; r < n; ++r) {
     std::int16_t* x = X + static_cast<long>(r) * ldx;
     std::int64_t ss = 0;
@@ -95,13 +95,13 @@ void layer_norm_impl(const std::int16_t* X, int ldx, int n, int dim, const std::
   }
 }
 
-void layer_norm(const std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
-                const std::int32_t* beta, const NormParams& p, std::int8_t* Y, int ldy) {
+void layer_norm_reference(const std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
+                          const std::int32_t* beta, const NormParams& p, std::int8_t* Y, int ldy) {
   layer_norm_impl(X, ldx, n, dim, gamma, beta, p, Y, ldy, 127);
 }
 
-void layer_norm(const std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
-                const std::int32_t* beta, const NormParams& p, std::int16_t* Y, int ldy) {
+void layer_norm_reference(const std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
+                          const std::int32_t* beta, const NormParams& p, std::int16_t* Y, int ldy) {
   layer_norm_impl(X, ldx, n, dim, gamma, beta, p, Y, ldy, 32767);
 }
 
@@ -137,3 +137,245 @@ std::int64_t dot(const std::int16_t* a, const std::int16_t* b, int dim) {
 
 }  // namespace q
 }  // namespace dc
+
+// ---------------------------------------------------------------------------------------
+// The norms' optimised twin: x86-64 AVX2, chosen at run time like linear_avx2. Eight
+// elements per step, the same integer operations as the reference, vectorised with two
+// identities that hold for every input (tests/core/test_quant.cpp compares the twins on
+// random and extreme rows):
+//  - saturating_rounding_doubling_high_mul(a, M) with M in [2^30, 2^31) (never INT32_MIN)
+//    equals floor((a M + 2^30) / 2^31): for a M < 0 the reference's truncation of
+//    (a M + 1 - 2^30) / 2^31 is the ceiling, floor((a M + 1 - 2^30 + 2^31 - 1) / 2^31).
+//    The result fits int32, so the low half of a logical 64-bit shift holds it.
+//  - the SiLU table's two neighbours lut[i], lut[i + 1] are one 32-bit gather at lut + i.
+#if defined(__x86_64__) && defined(__SSE2__)
+#include <immintrin.h>
+
+namespace dc {
+namespace q {
+namespace {
+
+#define DC_Q_AVX2 __attribute__((target("avx2")))
+
+DC_Q_AVX2 inline __m256i srdhm8(__m256i a, std::int32_t m) {
+  const __m256i mv = _mm256_set1_epi32(m);
+  const __m256i nudge = _mm256_set1_epi64x(std::int64_t{1} << 30);
+  const __m256i even = _mm256_srli_epi64(_mm256_add_epi64(_mm256_mul_epi32(a, mv), nudge), 31);
+  const __m256i odd = _mm256_slli_epi64(
+      _mm256_add_epi64(_mm256_mul_epi32(_mm256_srli_epi64(a, 32), mv), nudge), 1);  // result in the high half
+  return _mm256_blend_epi32(even, odd, 0xAA);
+}
+
+DC_Q_AVX2 inline __m256i rounding_divide_by_pot8(__m256i x, int exponent) {
+  const std::int32_t mask = static_cast<std::int32_t>((std::uint32_t{1} << exponent) - 1u);
+  const __m256i remainder = _mm256_and_si256(x, _mm256_set1_epi32(mask));
+  // threshold = mask / 2 + (x < 0): cmpgt gives -1 where x < 0.
+  const __m256i threshold = _mm256_sub_epi32(_mm256_set1_epi32(mask >> 1), _mm256_cmpgt_epi32(_mm256_setzero_si256(), x));
+  const __m256i shifted = _mm256_sra_epi32(x, _mm_cvtsi32_si128(exponent));
+  return _mm256_sub_epi32(shifted, _mm256_cmpgt_epi32(remainder, threshold));
+}
+
+// multiply_by_quantized_multiplier on eight lanes, one (M, shift) for all.
+DC_Q_AVX2 inline __m256i mbqm8(__m256i x, std::int32_t m, int shift) {
+  if (shift > 0) {
+    const std::int32_t limit = INT32_MAX >> shift;
+    const __m256i over = _mm256_cmpgt_epi32(x, _mm256_set1_epi32(limit));
+    const __m256i under = _mm256_cmpgt_epi32(_mm256_set1_epi32(-limit - 1), x);
+    __m256i v = _mm256_sll_epi32(x, _mm_cvtsi32_si128(shift));
+    v = _mm256_blendv_epi8(v, _mm256_set1_epi32(INT32_MAX), over);
+    v = _mm256_blendv_epi8(v, _mm256_set1_epi32(INT32_MIN), under);
+    return srdhm8(v, m);
+  }
+  return rounding_divide_by_pot8(srdhm8(x, m), -shift);
+}
+
+DC_Q_AVX2 inline __m256i clamp8(__m256i x, std::int32_t lo, std::int32_t hi) {
+  return _mm256_min_epi32(_mm256_max_epi32(x, _mm256_set1_epi32(lo)), _mm256_set1_epi32(hi));
+}
+
+DC_Q_AVX2 inline __m256i silu_lut8(__m256i t, const std::int16_t* lut, std::int32_t frac_bits, std::int32_t out_max) {
+  const __m256i u = _mm256_add_epi32(clamp8(t, -32768, 32767), _mm256_set1_epi32(32768));
+  const __m256i i = _mm256_srli_epi32(u, 8);
+  const __m256i f = _mm256_and_si256(u, _mm256_set1_epi32(255));
+  // i <= 255: the 32-bit read at lut + i stays inside the 257 entries.
+  const __m256i pair = _mm256_i32gather_epi32(reinterpret_cast<const int*>(lut), i, 2);
+  const __m256i lo = _mm256_srai_epi32(_mm256_slli_epi32(pair, 16), 16);
+  const __m256i hi = _mm256_srai_epi32(pair, 16);
+  const __m256i v = _mm256_add_epi32(_mm256_slli_epi32(lo, 8), _mm256_mullo_epi32(_mm256_sub_epi32(hi, lo), f));
+  return clamp8(rounding_divide_by_pot8(v, 8 + frac_bits), -out_max, out_max);
+}
+
+DC_Q_AVX2 inline __m256i load8_i16(const std::int16_t* p) {
+  return _mm256_cvtepi16_epi32(_mm_loadu_si128(reinterpret_cast<const __m128i*>(p)));
+}
+
+DC_Q_AVX2 inline void store8_i16(std::int16_t* p, __m256i v) {  // |v| <= 32767: packs is exact
+  const __m128i packed = _mm_packs_epi32(_mm256_castsi256_si128(v), _mm256_extracti128_si256(v, 1));
+  _mm_storeu_si128(reinterpret_cast<__m128i*>(p), packed);
+}
+
+DC_Q_AVX2 inline void store8(std::int16_t* p, __m256i v) { store8_i16(p, v); }
+DC_Q_AVX2 inline void store8(std::int8_t* p, __m256i v) {  // |v| <= 127
+  const __m128i w = _mm_packs_epi32(_mm256_castsi256_si128(v), _mm256_extracti128_si256(v, 1));
+  _mm_storel_epi64(reinterpret_cast<__m128i*>(p), _mm_packs_epi16(w, w));
+}
+
+// Sum of x^2 over a row, exact: PMADDWD pair sums (< 2^31 for |x| <= 32767) split into
+// high and low 16 bits, each summed in int32 lanes (no overflow below 2^16 elements).
+DC_Q_AVX2 inline std::int64_t sum_squares(const std::int16_t* x, int dim, int* done) {
+  const int end = dim / 16 * 16;
+  __m256i hi = _mm256_setzero_si256(), lo = hi;
+  const __m256i low16 = _mm256_set1_epi32(0xFFFF);
+  for (int i = 0; i < end; i += 16) {
+    const __m256i v = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(x + i));
+    const __m256i p = _mm256_madd_epi16(v, v);
+    hi = _mm256_add_epi32(hi, _mm256_srai_epi32(p, 16));
+    lo = _mm256_add_epi32(lo, _mm256_and_si256(p, low16));
+  }
+  alignas(32) std::int32_t h[8], l[8];
+  _mm256_store_si256(reinterpret_cast<__m256i*>(h), hi);
+  _mm256_store_si256(reinterpret_cast<__m256i*>(l), lo);
+  std::int64_t sh = 0, sl = 0;
+  for (int k = 0; k < 8; ++k) {
+    sh += h[k];
+    sl += l[k];
+  }
+  *done = end;
+  return sh * 65536 + sl;
+}
+
+DC_Q_AVX2 void rms_norm_silu_avx2(std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
+                                  const NormParams& p, const std::int16_t* lut) {
+  const int end = dim / 8 * 8;
+  for (int r = 0; r < n; ++r) {
+    std::int16_t* x = X + static_cast<long>(r) * ldx;
+    int i0 = 0;
+    std::int64_t ss = sum_squares(x, dim, &i0);
+    for (int i = i0; i < dim; ++i) ss += static_cast<std::int32_t>(x[i]) * x[i];
+    const QuantizedMultiplier inv = reciprocal_sqrt(ss / dim + p.eps);
+    const int norm_shift = inv.shift + kNormFracBits;
+    for (int i = 0; i < end; i += 8) {
+      const __m256i nq = clamp8(mbqm8(load8_i16(x + i), inv.multiplier, norm_shift), -65535, 65535);
+      const __m256i t = mbqm8(_mm256_mullo_epi32(nq, load8_i16(gamma + i)), p.gamma_multiplier, p.gamma_shift);
+      store8_i16(x + i, silu_lut8(t, lut, p.lut_frac_bits, p.out_max));
+    }
+    for (int i = end; i < dim; ++i) {
+      const std::int32_t nq =
+          clamp_i32(multiply_by_quantized_multiplier(x[i], inv.multiplier, norm_shift), -65535, 65535);
+      const std::int32_t t = multiply_by_quantized_multiplier(nq * gamma[i], p.gamma_multiplier, p.gamma_shift);
+      x[i] = static_cast<std::int16_t>(silu_lut(t, lut, p.lut_frac_bits, p.out_max));
+    }
+  }
+}
+
+template <class Out>
+DC_Q_AVX2 void layer_norm_avx2(const std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
+                               const std::int32_t* beta, const NormParams& p, Out* Y, int ldy,
+                               std::int32_t out_max) {
+  const int end = dim / 8 * 8;
+  for (int r = 0; r < n; ++r) {
+    const std::int16_t* x = X + static_cast<long>(r) * ldx;
+    Out* y = Y + static_cast<long>(r) * ldy;
+    std::int32_t sum = 0;
+    for (int i = 0; i < dim; ++i) sum += x[i];
+    // d = dim x - sum (|d| < 2^27 for dim <= 1024), d^2 in int64 lanes.
+    const __m256i dimv = _mm256_set1_epi32(dim), sumv = _mm256_set1_epi32(sum);
+    __m256i acc = _mm256_setzero_si256();
+    for (int i = 0; i < end; i += 8) {
+      const __m256i d = _mm256_sub_epi32(_mm256_mullo_epi32(load8_i16(x + i), dimv), sumv);
+      acc = _mm256_add_epi64(acc, _mm256_mul_epi32(d, d));
+      const __m256i dh = _mm256_srli_epi64(d, 32);
+      acc = _mm256_add_epi64(acc, _mm256_mul_epi32(dh, dh));
+    }
+    alignas(32) std::int64_t a4[4];
+    _mm256_store_si256(reinterpret_cast<__m256i*>(a4), acc);
+    std::int64_t ss = a4[0] + a4[1] + a4[2] + a4[3];
+    for (int i = end; i < dim; ++i) {
+      const std::int64_t d = static_cast<std::int64_t>(x[i]) * dim - sum;
+      ss += d * d;
+    }
+    const QuantizedMultiplier inv = reciprocal_sqrt(ss / dim + p.eps);
+    const int norm_shift = inv.shift + kNormFracBits;
+    const __m256i maxv = _mm256_set1_epi32(out_max), minv = _mm256_set1_epi32(-out_max);
+    for (int i = 0; i < end; i += 8) {
+      const __m256i d = _mm256_sub_epi32(_mm256_mullo_epi32(load8_i16(x + i), dimv), sumv);
+      const __m256i nq = clamp8(mbqm8(d, inv.multiplier, norm_shift), -65535, 65535);
+      const __m256i v = mbqm8(_mm256_mullo_epi32(nq, load8_i16(gamma + i)), p.gamma_multiplier, p.gamma_shift);
+      const __m256i b = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(beta + i));
+      // saturate_i32(v + b) then clamp: where the 32-bit sum wraps (v and b of one sign,
+      // the sum of the other) the true sum is beyond int32, so the clamp's bound of v's sign.
+      const __m256i s = _mm256_add_epi32(v, b);
+      const __m256i wrapped = _mm256_andnot_si256(_mm256_xor_si256(v, b), _mm256_xor_si256(s, v));
+      const __m256i bound = _mm256_blendv_epi8(maxv, minv, _mm256_srai_epi32(v, 31));  // sign of v selects
+      store8(y + i, _mm256_blendv_epi8(clamp8(s, -out_max, out_max), bound, _mm256_srai_epi32(wrapped, 31)));
+    }
+    for (int i = end; i < dim; ++i) {
+      const std::int32_t d = x[i] * dim - sum;
+      const std::int32_t nq = clamp_i32(multiply_by_quantized_multiplier(d, inv.multiplier, norm_shift), -65535, 65535);
+      const std::int32_t v = multiply_by_quantized_multiplier(nq * gamma[i], p.gamma_multiplier, p.gamma_shift);
+      y[i] = static_cast<Out>(clamp_i32(saturate_i32(static_cast<std::int64_t>(v) + beta[i]), -out_max, out_max));
+    }
+  }
+}
+
+bool norms_have_avx2() {
+  static const bool has = __builtin_cpu_supports("avx2");
+  return has;
+}
+
+}  // namespace
+
+const char* norm_variant() { return norms_have_avx2() ? "avx2" : "reference"; }
+
+void rms_norm_silu(std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma, const NormParams& p,
+                   const std::int16_t* lut) {
+  if (norms_have_avx2())
+    rms_norm_silu_avx2(X, ldx, n, dim, gamma, p, lut);
+  else
+    rms_norm_silu_reference(X, ldx, n, dim, gamma, p, lut);
+}
+
+void layer_norm(const std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
+                const std::int32_t* beta, const NormParams& p, std::int8_t* Y, int ldy) {
+  if (norms_have_avx2())
+    layer_norm_avx2(X, ldx, n, dim, gamma, beta, p, Y, ldy, 127);
+  else
+    layer_norm_reference(X, ldx, n, dim, gamma, beta, p, Y, ldy);
+}
+
+void layer_norm(const std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
+                const std::int32_t* beta, const NormParams& p, std::int16_t* Y, int ldy) {
+  if (norms_have_avx2())
+    layer_norm_avx2(X, ldx, n, dim, gamma, beta, p, Y, ldy, 32767);
+  else
+    layer_norm_reference(X, ldx, n, dim, gamma, beta, p, Y, ldy);
+}
+
+}  // namespace q
+}  // namespace dc
+
+#else  // no optimised twin on this target
+
+namespace dc {
+namespace q {
+
+const char* norm_variant() { return "reference"; }
+
+void rms_norm_silu(std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma, const NormParams& p,
+                   const std::int16_t* lut) {
+  rms_norm_silu_reference(X, ldx, n, dim, gamma, p, lut);
+}
+
+void layer_norm(const std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
+                const std::int32_t* beta, const NormParams& p, std::int8_t* Y, int ldy) {
+  layer_norm_reference(X, ldx, n, dim, gamma, beta, p, Y, ldy);
+}
+
+void layer_norm(const std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
+                const std::int32_t* beta, const NormParams& p, std::int16_t* Y, int ldy) {
+  layer_norm_reference(X, ldx, n, dim, gamma, beta, p, Y, ldy);
+}
+
+}  // namespace q
+}  // namespace dc
+#endif

@@ -275,6 +275,51 @@ TEST_CASE("RMSNorm and LayerNorm in fixed point against double") {
   }
 }
 
+TEST_CASE("RMSNorm + SiLU and LayerNorm: the build's twins equal the references bit for bit") {
+  std::printf("norm twin on this build: %s\n", q::norm_variant());
+  Pcg32 rng(8);
+  static std::int16_t lut[q::kSiluLutSize];
+  static std::int16_t x[5 * 72], xr[5 * 72], g[72], y16[5 * 72], y16r[5 * 72];
+  static std::int32_t beta[72];
+  static std::int8_t y8[5 * 72], y8r[5 * 72];
+  const int dims[] = {1, 7, 8, 13, 48, 64, 72};
+  for (int t = 0; t < 400; ++t) {
+    const int dim = dims[t % 7], n = 1 + t % 5;
+    const bool wide = t % 2 == 0;  // int16 activations: table entries and clamp as such
+    const std::int32_t limit = wide ? 32767 : 127 * 128;
+    for (int j = 0; j < q::kSiluLutSize; ++j) lut[j] = static_cast<std::int16_t>(random_i32(rng, -limit, limit));
+    const int kind = t % 4;  // 0 random, 1 extreme +-32767, 2 zeros, 3 small
+    const std::int32_t amp = kind == 3 ? random_i32(rng, 1, 40) : random_i32(rng, 20, 32767);
+    for (int i = 0; i < 5 * 72; ++i) {
+      const std::int32_t v = kind == 1 ? (rng.bounded(2) != 0 ? 32767 : -32767) : (kind == 2 ? 0 : random_i32(rng, -amp, amp));
+      x[i] = xr[i] = static_cast<std::int16_t>(v);
+    }
+    for (int i = 0; i < 72; ++i) {
+      g[i] = static_cast<std::int16_t>(random_i32(rng, -32767, 32767));
+      // Betas up to the int32 limits: the sum v + beta must saturate like the reference.
+      beta[i] = t % 8 == 1 ? (rng.bounded(2) != 0 ? INT32_MAX : INT32_MIN + 1) : random_i32(rng, -40000, 40000);
+    }
+    q::NormParams p;
+    p.eps = random_i32(rng, 0, 1000);
+    p.gamma_multiplier = q::kMinMultiplier + static_cast<std::int32_t>(rng.next() >> 2);
+    p.gamma_shift = random_i32(rng, -24, 4);  // both branches of the requantization
+    p.lut_frac_bits = wide ? 0 : 7;
+    p.out_max = wide ? 32767 : 127;
+    q::rms_norm_silu(x, 72, n, dim, g, p, lut);
+    q::rms_norm_silu_reference(xr, 72, n, dim, g, p, lut);
+    q::layer_norm(xr, 72, n, dim, g, beta, p, y16, 72);  // xr: the same input rows again
+    q::layer_norm_reference(xr, 72, n, dim, g, beta, p, y16r, 72);
+    q::layer_norm(xr, 72, n, dim, g, beta, p, y8, 72);
+    q::layer_norm_reference(xr, 72, n, dim, g, beta, p, y8r, 72);
+    for (int r = 0; r < n; ++r)
+      for (int i = 0; i < dim; ++i) {
+        REQUIRE(x[r * 72 + i] == xr[r * 72 + i]);
+        REQUIRE(y16[r * 72 + i] == y16r[r * 72 + i]);
+        REQUIRE(y8[r * 72 + i] == y8r[r * 72 + i]);
+      }
+  }
+}
+
 TEST_CASE("int8 distance and dot are exact") {
   Pcg32 rng(7);
   static std::int8_t a[300], b[300];

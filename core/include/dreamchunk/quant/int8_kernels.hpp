@@ -57,16 +57,26 @@ void linear_sse2(const std::int16_t* W, const std::int32_t* bias, const std::int
 std::int32_t silu_lut(std::int32_t t, const std::int16_t* lut, std::int32_t frac_bits = 7, std::int32_t out_max = 127);
 constexpr int kSiluLutSize = 257;
 
-// In place, per row: h (int16 domain) -> RMSNorm -> x gamma -> SiLU (int8 range).
+// In place, per row: h (int16 domain, |h| <= 32767) -> RMSNorm -> x gamma -> SiLU
+// (activation range). rms_norm_silu() may run an optimised twin (x86-64: AVX2 where the
+// CPU has it); rms_norm_silu_reference() is the plain loop it must equal bit for bit.
 void rms_norm_silu(std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
                    const NormParams& p, const std::int16_t* lut);
+void rms_norm_silu_reference(std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
+                             const NormParams& p, const std::int16_t* lut);
 
-// Per row: LayerNorm of X (int16 domain) -> x gamma + beta -> Y, int8 [-127, 127] or
-// int16 [-32767, 32767] (the latent's type).
+// Per row: LayerNorm of X (int16 domain, |x| <= 32767) -> x gamma + beta -> Y, int8
+// [-127, 127] or int16 [-32767, 32767] (the latent's type). Twins as rms_norm_silu().
 void layer_norm(const std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
                 const std::int32_t* beta, const NormParams& p, std::int8_t* Y, int ldy);
 void layer_norm(const std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
                 const std::int32_t* beta, const NormParams& p, std::int16_t* Y, int ldy);
+void layer_norm_reference(const std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
+                          const std::int32_t* beta, const NormParams& p, std::int8_t* Y, int ldy);
+void layer_norm_reference(const std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
+                          const std::int32_t* beta, const NormParams& p, std::int16_t* Y, int ldy);
+// The name of the norms' twin on this build ("reference", "avx2").
+const char* norm_variant();
 
 // Exact squared Euclidean distance and dot product of two int8 vectors (dim <= 65536),
 // and of two int16 vectors in int64 (dim <= 2^32).
