@@ -9,7 +9,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 [ -f build/host/build.ninja ] || cmake --preset host > /dev/null
-cmake --build build/host --target dc_bench_int8 -j2 > /dev/null
+cmake --build build/host --target dc_bench_int8 -j1 > /dev/null
 bin=build/host/sim_host/dc_bench_int8
 
 echo "=== 1. host benchmark, float vs int8 (shipped LeWM: obs 13, hidden 256, latent 128)"
@@ -17,16 +17,21 @@ echo "=== 1. host benchmark, float vs int8 (shipped LeWM: obs 13, hidden 256, la
 
 echo
 echo "=== 2. instructions per int8 SO-101 tick on $(uname -m) (valgrind --tool=callgrind)"
-out=$(mktemp)
-valgrind --tool=callgrind --callgrind-out-file="$out" --toggle-collect=int8_control_tick "$bin" --tick-callgrind 2>&1 |
-  grep -E "MACs|refs" | tee "$out.log"
-refs=$(grep refs "$out.log" | tr -d ',' | awk '{print $NF}')
-echo "instructions per tick: $(( refs / 300 )) (300 ticks, N = 10, chunk 30, d = 1)"
-rm -f "$out" "$out.log"
+# valgrind does not emulate AVX-512: the CPU it reports has AVX2 at most, so these counts
+# are of the AVX2 twins whatever the host runs natively.
+for mode in --tick-callgrind --tick-callgrind-wide; do
+  out=$(mktemp)
+  valgrind --tool=callgrind --callgrind-out-file="$out" --toggle-collect=int8_control_tick "$bin" $mode 2>&1 |
+    grep -E "MACs|refs" | tee "$out.log"
+  refs=$(grep refs "$out.log" | tr -d ',' | awk '{print $NF}')
+  echo "instructions per tick: $(( refs / 300 )) (300 ticks, N = 10, chunk 30, d = 1)"
+  callgrind_annotate "$out" 2>/dev/null | grep -E '^ *[0-9,]+ +\([ 0-9.]+%\) ' | sed -n '2,5p' | cut -c1-120
+  rm -f "$out" "$out.log"
+done
 
 echo
 echo "=== 3. libtorch, the same model"
-if cmake --build build/host --target dc_bench_torch -j2 > /dev/null 2>&1; then
+if cmake --build build/host --target dc_bench_torch -j1 > /dev/null 2>&1; then
   build/host/sim_host/dc_bench_torch
 else
   echo "(no libtorch in this build)"

@@ -455,9 +455,238 @@ bool cpu_has_avx2() {
   static const bool has = __builtin_cpu_supports("avx2");
   return has;
 }
+
+// ---- AVX-512 VNNI (x86-64-v4 with VNNI, e.g. Zen 4, Ice Lake), chosen at run time.
+// VPDPWSSD multiplies int16 pairs and adds them to int32 lanes (no saturation): the
+// int8 weights widened to int16 (VPMOVSXBW) against the int16 activations, exact under
+// the loader's accumulator bounds. Tiles of 4 outputs x up to 4 candidates share each
+// weight and activation load; the sums go to a row buffer and are requantized eight
+// channels at a time (per-lane multiplier and shift, the same integer steps as
+// multiply_by_quantized_multiplier: a saturating left shift by max(shift, 0), the
+// rounding doubling high multiply as floor((x M + 2^30) / 2^31), which equals the
+// reference's for M >= 2^30, then the rounding right shift by max(-shift, 0)).
+
+__attribute__((target("avx2"))) inline void requantize_row_avx2(const std::int32_t* acc, const std::int32_t* bias,
+                                                                const std::int32_t* rq, int out, std::int16_t* y,
+                                                                std::int32_t lo, std::int32_t hi) {
+  const __m256i idx = _mm256_setr_epi32(0, 2, 4, 6, 1, 3, 5, 7);
+  const __m256i zero = _mm256_setzero_si256(), one = _mm256_set1_epi32(1);
+  const __m256i nudge = _mm256_set1_epi64x(std::int64_t{1} << 30);
+  const __m256i lov = _mm256_set1_epi32(lo), hiv = _mm256_set1_epi32(hi);
+  int o = 0;
+  for (; o + 7 < out; o += 8) {
+    const __m256i pa = _mm256_permutevar8x32_epi32(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(rq + 2 * o)), idx);
+    const __m256i pb = _mm256_permutevar8x32_epi32(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(rq + 2 * o + 8)), idx);
+    const __m256i m = _mm256_permute2x128_si256(pa, pb, 0x20);
+    const __m256i sh = _mm256_permute2x128_si256(pa, pb, 0x31);
+    const __m256i x = _mm256_add_epi32(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(acc + o)),
+                                       _mm256_loadu_si256(reinterpret_cast<const __m256i*>(bias + o)));
+    const __m256i left = _mm256_max_epi32(sh, zero);
+    const __m256i right = _mm256_max_epi32(_mm256_sub_epi32(zero, sh), zero);
+    const __m256i limit = _mm256_srlv_epi32(_mm256_set1_epi32(INT32_MAX), left);
+    const __m256i over = _mm256_cmpgt_epi32(x, limit);
+    const __m256i under = _mm256_cmpgt_epi32(_mm256_sub_epi32(_mm256_sub_epi32(zero, limit), one), x);
+    __m256i v = _mm256_sllv_epi32(x, left);
+    v = _mm256_blendv_epi8(v, _mm256_set1_epi32(INT32_MAX), over);
+    v = _mm256_blendv_epi8(v, _mm256_set1_epi32(INT32_MIN), under);
+    const __m256i even = _mm256_srli_epi64(_mm256_add_epi64(_mm256_mul_epi32(v, m), nudge), 31);
+    const __m256i odd = _mm256_slli_epi64(
+        _mm256_add_epi64(_mm256_mul_epi32(_mm256_srli_epi64(v, 32), _mm256_srli_epi64(m, 32)), nudge), 1);
+    const __m256i h = _mm256_blend_epi32(even, odd, 0xAA);
+    const __m256i mask = _mm256_sub_epi32(_mm256_sllv_epi32(one, right), one);
+    const __m256i remainder = _mm256_and_si256(h, mask);
+    const __m256i threshold = _mm256_sub_epi32(_mm256_srli_epi32(mask, 1), _mm256_cmpgt_epi32(zero, h));
+    const __m256i r = _mm256_sub_epi32(_mm256_srav_epi32(h, right), _mm256_cmpgt_epi32(remainder, threshold));
+    const __m256i c = _mm256_min_epi32(_mm256_max_epi32(r, lov), hiv);
+    _mm_storeu_si128(reinterpret_cast<__m128i*>(y + o),
+                     _mm_packs_epi32(_mm256_castsi256_si128(c), _mm256_extracti128_si256(c, 1)));
+  }
+  for (; o < out; ++o) y[o] = requantize(bias[o] + acc[o], rq + 2 * o, lo, hi);
+}
+
+#define DC_Q_VNNI __attribute__((target("avx512f,avx512bw,avx512vnni,avx2")))
+// GCC 12's AVX-512 headers pass _mm512_undefined_*() operands into masked builtins and
+// trip -Wmaybe-uninitialized (GCC bug 105593); the warning is about the header.
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#pragma GCC diagnostic ignored "-Wuninitialized"
+
+// The two 256-bit halves of a 512-bit accumulator, added (a shuffle, not
+// VEXTRACTI64X4: GCC 12's intrinsic trips -Wmaybe-uninitialized).
+DC_Q_VNNI inline __m256i fold256(__m512i a) {
+  return _mm256_add_epi32(_mm512_castsi512_si256(a), _mm512_castsi512_si256(_mm512_shuffle_i64x2(a, a, 0xEE)));
+}
+
+// Sums of four 16-lane accumulators -> four int32.
+DC_Q_VNNI inline __m128i hsum4(__m512i a0, __m512i a1, __m512i a2, __m512i a3) {
+  const __m256i b0 = fold256(a0);
+  const __m256i b1 = fold256(a1);
+  const __m256i b2 = fold256(a2);
+  const __m256i b3 = fold256(a3);
+  const __m256i h = _mm256_hadd_epi32(_mm256_hadd_epi32(b0, b1), _mm256_hadd_epi32(b2, b3));
+  return _mm_add_epi32(_mm256_castsi256_si128(h), _mm256_extracti128_si256(h, 1));
+}
+
+// acc[j * out + o + k] = sum_i W[o + k][i] X[r + j][i] for k < 4, j < R.
+template <int R>
+DC_Q_VNNI inline void tile_vnni(const std::int8_t* W, int in, int o, const std::int16_t* X, int ldx, int r,
+                                std::int32_t* acc, int out) {
+  const int tail = in / 32 * 32;
+  const std::int8_t* w0 = W + static_cast<long>(o) * in;
+  __m512i a[R][4];
+#pragma GCC unroll 4
+  for (int j = 0; j < R; ++j)
+#pragma GCC unroll 4
+    for (int k = 0; k < 4; ++k) a[j][k] = _mm512_setzero_si512();
+  for (int i = 0; i < tail; i += 32) {
+    __m512i w[4];
+#pragma GCC unroll 4
+    for (int k = 0; k < 4; ++k)
+      w[k] = _mm512_cvtepi8_epi16(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(w0 + static_cast<long>(k) * in + i)));
+#pragma GCC unroll 4
+    for (int j = 0; j < R; ++j) {
+      const __m512i xv = _mm512_loadu_si512(X + static_cast<long>(r + j) * ldx + i);
+#pragma GCC unroll 4
+      for (int k = 0; k < 4; ++k) a[j][k] = _mm512_dpwssd_epi32(a[j][k], w[k], xv);
+    }
+  }
+#pragma GCC unroll 4
+  for (int j = 0; j < R; ++j) {
+    alignas(16) std::int32_t s[4];
+    _mm_store_si128(reinterpret_cast<__m128i*>(s), hsum4(a[j][0], a[j][1], a[j][2], a[j][3]));
+    const std::int16_t* x = X + static_cast<long>(r + j) * ldx;
+    for (int k = 0; k < 4; ++k) {
+      const std::int8_t* w = w0 + static_cast<long>(k) * in;
+      std::int32_t t = s[k];
+      for (int i = tail; i < in; ++i) t += w[i] * x[i];
+      acc[j * out + o + k] = t;
+    }
+  }
+}
+
+DC_Q_VNNI void linear_vnni(const std::int8_t* W, const std::int32_t* bias, const std::int32_t* requant, int out, int in,
+                           const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy, std::int32_t lo,
+                           std::int32_t hi) {
+  constexpr int kRows = 4, kMaxOut = 1024;  // the loader's widest layer
+  alignas(32) std::int32_t acc[kRows * kMaxOut];
+  for (int r = 0; r < n; r += kRows) {
+    const int rows = n - r < kRows ? n - r : kRows;
+    int o = 0;
+    for (; o + 3 < out; o += 4) {
+      switch (rows) {
+        case 4: tile_vnni<4>(W, in, o, X, ldx, r, acc, out); break;
+        case 3: tile_vnni<3>(W, in, o, X, ldx, r, acc, out); break;
+        case 2: tile_vnni<2>(W, in, o, X, ldx, r, acc, out); break;
+        default: tile_vnni<1>(W, in, o, X, ldx, r, acc, out); break;
+      }
+    }
+    for (; o < out; ++o)
+      for (int j = 0; j < rows; ++j) {
+        const std::int8_t* w = W + static_cast<long>(o) * in;
+        const std::int16_t* x = X + static_cast<long>(r + j) * ldx;
+        std::int32_t t = 0;
+        for (int i = 0; i < in; ++i) t += w[i] * x[i];
+        acc[j * out + o] = t;
+      }
+    for (int j = 0; j < rows; ++j)
+      requantize_row_avx2(acc + j * out, bias, requant, out, Y + static_cast<long>(r + j) * ldy, lo, hi);
+  }
+}
+
+// int16 weights on AVX-512 (BW): VPMADDWD pair sums split into high and low 16 bits as
+// in the SSE2 twin, tiles of 4 outputs x up to 2 candidates, scalar requantization.
+template <int R>
+DC_Q_VNNI inline void tile_w16_avx512(const std::int16_t* W, const std::int32_t* bias, const std::int32_t* requant,
+                                      int in, int o, const std::int16_t* X, int ldx, int r, std::int16_t* Y, int ldy,
+                                      std::int32_t lo, std::int32_t hi) {
+  const int tail = in / 32 * 32;
+  const std::int16_t* w0 = W + static_cast<long>(o) * in;
+  const __m512i low16 = _mm512_set1_epi32(0xFFFF);
+  __m512i h[R][4], l[R][4];
+#pragma GCC unroll 4
+  for (int j = 0; j < R; ++j)
+#pragma GCC unroll 4
+    for (int k = 0; k < 4; ++k) h[j][k] = l[j][k] = _mm512_setzero_si512();
+  for (int i = 0; i < tail; i += 32) {
+    __m512i w[4];
+#pragma GCC unroll 4
+    for (int k = 0; k < 4; ++k) w[k] = _mm512_loadu_si512(w0 + static_cast<long>(k) * in + i);
+#pragma GCC unroll 4
+    for (int j = 0; j < R; ++j) {
+      const __m512i xv = _mm512_loadu_si512(X + static_cast<long>(r + j) * ldx + i);
+#pragma GCC unroll 4
+      for (int k = 0; k < 4; ++k) {
+        const __m512i p = _mm512_madd_epi16(w[k], xv);
+        h[j][k] = _mm512_add_epi32(h[j][k], _mm512_srai_epi32(p, 16));
+        l[j][k] = _mm512_add_epi32(l[j][k], _mm512_and_si512(p, low16));
+      }
+    }
+  }
+#pragma GCC unroll 4
+  for (int j = 0; j < R; ++j) {
+    alignas(16) std::int32_t sh[4], sl[4];
+    _mm_store_si128(reinterpret_cast<__m128i*>(sh), hsum4(h[j][0], h[j][1], h[j][2], h[j][3]));
+    _mm_store_si128(reinterpret_cast<__m128i*>(sl), hsum4(l[j][0], l[j][1], l[j][2], l[j][3]));
+    const std::int16_t* x = X + static_cast<long>(r + j) * ldx;
+    for (int k = 0; k < 4; ++k) {
+      const std::int16_t* w = w0 + static_cast<long>(k) * in;
+      std::int64_t t = bias[o + k] + static_cast<std::int64_t>(sh[k]) * 65536 + sl[k];
+      for (int i = tail; i < in; ++i) t += static_cast<std::int32_t>(w[i]) * x[i];
+      Y[static_cast<long>(r + j) * ldy + o + k] = requantize_wide(t, requant + 3 * (o + k), lo, hi);
+    }
+  }
+}
+
+DC_Q_VNNI void linear_w16_avx512(const std::int16_t* W, const std::int32_t* bias, const std::int32_t* requant, int out,
+                                 int in, const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy,
+                                 std::int32_t lo, std::int32_t hi) {
+  for (int r = 0; r < n; r += 2) {
+    const bool pair = r + 1 < n;
+    int o = 0;
+    for (; o + 3 < out; o += 4) {
+      if (pair)
+        tile_w16_avx512<2>(W, bias, requant, in, o, X, ldx, r, Y, ldy, lo, hi);
+      else
+        tile_w16_avx512<1>(W, bias, requant, in, o, X, ldx, r, Y, ldy, lo, hi);
+    }
+    for (; o < out; ++o)
+      for (int j = 0; j < (pair ? 2 : 1); ++j) {
+        const std::int16_t* w = W + static_cast<long>(o) * in;
+        const std::int16_t* x = X + static_cast<long>(r + j) * ldx;
+        std::int64_t t = bias[o];
+        for (int i = 0; i < in; ++i) t += static_cast<std::int32_t>(w[i]) * x[i];
+        Y[static_cast<long>(r + j) * ldy + o] = requantize_wide(t, requant + 3 * o, lo, hi);
+      }
+  }
+}
+
+#pragma GCC diagnostic pop
+
+bool cpu_has_vnni() {
+  static const bool has = __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") &&
+                          __builtin_cpu_supports("avx512vnni");
+  return has;
+}
 #endif
 
 }  // namespace
+
+#if DC_Q_LINEAR_SSE2
+void linear_avx2_twin(const std::int8_t* W, const std::int32_t* bias, const std::int32_t* requant, int out, int in,
+                      const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy, std::int32_t lo, std::int32_t hi) {
+  if (cpu_has_avx2())
+    linear_avx2(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
+  else
+    linear_reference(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
+}
+void linear_avx2_twin(const std::int16_t* W, const std::int32_t* bias, const std::int32_t* requant, int out, int in,
+                      const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy, std::int32_t lo, std::int32_t hi) {
+  if (cpu_has_avx2())
+    linear_w16_avx2(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
+  else
+    linear_reference(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
+}
+#endif
 
 const char* linear_variant() {
 #if DC_Q_LINEAR_M7
@@ -465,7 +694,7 @@ const char* linear_variant() {
 #elif DC_Q_LINEAR_NEON
   return "neon";
 #elif DC_Q_LINEAR_SSE2
-  return cpu_has_avx2() ? "avx2" : "sse2";
+  return cpu_has_vnni() ? "avx512-vnni" : (cpu_has_avx2() ? "avx2" : "sse2");
 #else
   return "reference";
 #endif
@@ -483,7 +712,9 @@ void linear(const std::int8_t* W, const std::int32_t* bias, const std::int32_t* 
   linear_neon(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
   return;
 #elif DC_Q_LINEAR_SSE2
-  if (cpu_has_avx2())
+  if (cpu_has_vnni() && out <= 1024)
+    linear_vnni(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
+  else if (cpu_has_avx2())
     linear_avx2(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
   else
     linear_sse2(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
@@ -500,7 +731,9 @@ void linear(const std::int16_t* W, const std::int32_t* bias, const std::int32_t*
 #elif DC_Q_LINEAR_NEON
   linear_w16_neon(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
 #elif DC_Q_LINEAR_SSE2
-  if (cpu_has_avx2())
+  if (cpu_has_vnni())
+    linear_w16_avx512(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
+  else if (cpu_has_avx2())
     linear_w16_avx2(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
   else
     linear_sse2(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);

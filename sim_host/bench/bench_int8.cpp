@@ -5,7 +5,8 @@
 //   predict       one batched dream phase, N predictor evaluations
 //   match         the nearest of N dreams (float L2 / exact int32 L2)
 //
-// at N = 1, 5, 10, 20, 30 in one run, plus the MACs of each. `--tick-callgrind` instead
+// at N = 1, 5, 10, 20, 30 in one run (int8 and the shipped 16/16/16-bit variant), plus
+// the MACs of each. `--tick-callgrind` (`--tick-callgrind-wide`: 16/16/16 bits) instead
 // runs 300 SO-101 ticks (N = 10, chunk 30, d = 1) through the int8 execution cycle, with
 // the tick in `int8_control_tick` for valgrind --toggle-collect (scripts/bench_int8.sh).
 #include <benchmark/benchmark.h>
@@ -37,6 +38,12 @@ struct Setup {
   dc::JepaInt8Model<Caps> qm;
   dc::CandidatePool<Caps, float> fpool;
   dc::CandidatePool<Caps, std::int8_t> qpool;
+  // The shipped variant (models/so101_pick_insert/lewm.int8.dcm): int16 latent,
+  // activations and weights, quantized the same way.
+  std::vector<std::uint8_t> wide_file;
+  dc::ModelView wide_view;
+  dc::JepaInt16LatentModel<Caps> qw;
+  dc::CandidatePool<Caps, std::int16_t> wpool;
   std::vector<float> obs;
 };
 
@@ -55,18 +62,29 @@ Setup& setup() {
       std::fprintf(stderr, "bench_int8: setup failed: %s\n", error.c_str());
       std::abort();
     }
+    dc::quant::QuantizeOptions wide;
+    wide.latent_bits = wide.activation_bits = wide.weight_bits = 16;
+    if (!dc::quant::quantize_jepa(p->float_file.view, calib, wide, "{}", &p->wide_file, &rep, &error) ||
+        dc::parse_model(dc::ByteSpan{p->wide_file.data(), p->wide_file.size()}, &p->wide_view) != dc::Error::kOk ||
+        p->qw.bind(p->wide_view) != dc::Error::kOk) {
+      std::fprintf(stderr, "bench_int8: setup failed: %s\n", error.c_str());
+      std::abort();
+    }
     p->obs = calib.observations;
     dc::Pcg32 rng(3);
     for (float& a : p->fpool.actions) a = 0.5f * rng.uniform() - 0.25f;
     std::memcpy(p->qpool.actions, p->fpool.actions, sizeof p->fpool.actions);
+    std::memcpy(p->wpool.actions, p->fpool.actions, sizeof p->fpool.actions);
     const int dim = p->fm.latent_dim();
     for (int n = 0; n < Caps::kMaxCandidates; ++n) {
       p->fm.encode(p->obs.data() + static_cast<std::size_t>(n) * 13, p->fpool.phase(0) + n * Caps::kMaxLatent);
       p->qm.encode(p->obs.data() + static_cast<std::size_t>(n) * 13, p->qpool.phase(0) + n * Caps::kMaxLatent);
+      p->qw.encode(p->obs.data() + static_cast<std::size_t>(n) * 13, p->wpool.phase(0) + n * Caps::kMaxLatent);
     }
     (void)dim;
-    std::printf("int8 linear twin: %s; float file %zu B, int8 file %zu B\n", dc::q::linear_variant(), p->float_file.size,
-                p->int8_file.size());
+    std::printf("int8 linear twin: %s, norms: %s; float file %zu B, int8 file %zu B, 16/16/16-bit file %zu B\n",
+                dc::q::linear_variant(), dc::q::norm_variant(), p->float_file.size, p->int8_file.size(),
+                p->wide_file.size());
     return p;
   }();
   return *s;
@@ -98,8 +116,17 @@ void encode_int8(benchmark::State& state) {
     benchmark::DoNotOptimize(z);
   }
 }
+void encode_w16(benchmark::State& state) {
+  Setup& s = setup();
+  std::int16_t z[Caps::kMaxLatent];
+  for (auto _ : state) {
+    s.qw.encode(s.obs.data(), z);
+    benchmark::DoNotOptimize(z);
+  }
+}
 void predict_float(benchmark::State& state) { run_predict(state, setup().fm, setup().fpool); }
 void predict_int8(benchmark::State& state) { run_predict(state, setup().qm, setup().qpool); }
+void predict_w16(benchmark::State& state) { run_predict(state, setup().qw, setup().wpool); }
 void match_float(benchmark::State& state) {
   Setup& s = setup();
   dc::Pcg32 rng(1);
@@ -118,8 +145,10 @@ void match_int8(benchmark::State& state) {
 #define DC_SWEEP ->Arg(1)->Arg(5)->Arg(10)->Arg(20)->Arg(30)->Unit(benchmark::kMicrosecond)
 BENCHMARK(encode_float)->Unit(benchmark::kMicrosecond);
 BENCHMARK(encode_int8)->Unit(benchmark::kMicrosecond);
+BENCHMARK(encode_w16)->Unit(benchmark::kMicrosecond);
 BENCHMARK(predict_float) DC_SWEEP;
 BENCHMARK(predict_int8) DC_SWEEP;
+BENCHMARK(predict_w16) DC_SWEEP;
 BENCHMARK(match_float) DC_SWEEP;
 BENCHMARK(match_int8) DC_SWEEP;
 
@@ -127,24 +156,42 @@ BENCHMARK(match_int8) DC_SWEEP;
 using TickCaps = dc::Capacity<10, 30, 6, 16, 128, 256>;
 using TickModel = dc::JepaInt8Model<TickCaps>;
 using TickCycle = dc::ExecutionCycle<TickCaps, TickModel>;
+using WideTickModel = dc::JepaInt16LatentModel<TickCaps>;
+using WideTickCycle = dc::ExecutionCycle<TickCaps, WideTickModel>;
 TickModel g_tick_model;
 TickCycle g_tick_cycle;
+WideTickModel g_wide_tick_model;
+WideTickCycle g_wide_tick_cycle;
+bool g_wide = false;
 float g_chunks[10 * 30 * 6];
 
-extern "C" __attribute__((noinline)) void int8_control_tick(const float* obs) {
-  g_tick_cycle.begin_tick(obs);
-  if (g_tick_cycle.request_pending()) g_tick_cycle.submit(g_tick_cycle.request().cycle, g_chunks, 10 * 30 * 6);
-  g_tick_cycle.end_tick();
+template <class Cycle>
+void tick(Cycle& cycle, const float* obs) {
+  cycle.begin_tick(obs);
+  if (cycle.request_pending()) cycle.submit(cycle.request().cycle, g_chunks, 10 * 30 * 6);
+  cycle.end_tick();
 }
 
-int tick_callgrind() {
+extern "C" __attribute__((noinline)) void int8_control_tick(const float* obs) {
+  if (g_wide)
+    tick(g_wide_tick_cycle, obs);
+  else
+    tick(g_tick_cycle, obs);
+}
+
+int tick_callgrind(bool wide) {
   Setup& s = setup();
   dc::CycleConfig c;
   c.candidates = 10;
   c.chunk_length = 30;
   c.execution_horizon = 30;
   c.inference_delay = 1;
-  if (g_tick_model.bind(s.int8_view) != dc::Error::kOk || g_tick_cycle.configure(c, &g_tick_model) != dc::Error::kOk) return 1;
+  g_wide = wide;
+  if (wide ? (g_wide_tick_model.bind(s.wide_view) != dc::Error::kOk ||
+              g_wide_tick_cycle.configure(c, &g_wide_tick_model) != dc::Error::kOk)
+           : (g_tick_model.bind(s.int8_view) != dc::Error::kOk ||
+              g_tick_cycle.configure(c, &g_tick_model) != dc::Error::kOk))
+    return 1;
   std::memcpy(g_chunks, s.fpool.actions, sizeof g_chunks);
   for (int t = 0; t < 300; ++t) int8_control_tick(s.obs.data() + static_cast<std::size_t>(t) * 13);
   long encode = 0, predict = 0;
@@ -152,15 +199,16 @@ int tick_callgrind() {
     encode += static_cast<long>(s.int8_view.spec(id)->rows) * s.int8_view.spec(id)->cols;
   for (dc::TensorId id : {dc::TensorId::kActW0, dc::TensorId::kActW1, dc::TensorId::kPredW0, dc::TensorId::kPredW1, dc::TensorId::kPredW2})
     predict += static_cast<long>(s.int8_view.spec(id)->rows) * s.int8_view.spec(id)->cols;
-  std::printf("300 int8 ticks done (linear twin %s); MACs: encode %ld, one predictor step %ld, worst tick (encode + 10 steps + match) %ld\n",
-              dc::q::linear_variant(), encode, predict, encode + 10 * predict + 10 * 128);
+  std::printf("300 %s ticks done (linear twin %s); MACs: encode %ld, one predictor step %ld, worst tick (encode + 10 steps + match) %ld\n",
+              wide ? "16/16/16-bit" : "int8", dc::q::linear_variant(), encode, predict, encode + 10 * predict + 10 * 128);
   return 0;
 }
 
 }  // namespace
 
 int main(int argc, char** argv) {
-  if (argc > 1 && std::strcmp(argv[1], "--tick-callgrind") == 0) return tick_callgrind();
+  if (argc > 1 && std::strcmp(argv[1], "--tick-callgrind") == 0) return tick_callgrind(false);
+  if (argc > 1 && std::strcmp(argv[1], "--tick-callgrind-wide") == 0) return tick_callgrind(true);
   benchmark::Initialize(&argc, argv);
   benchmark::RunSpecifiedBenchmarks();
   return 0;

@@ -129,19 +129,22 @@ TEST_CASE("int8 linear: the build's twin equals the reference; the reference is 
       for (int o = 0; o < out; ++o) {
         b[o] = random_i32(rng, -100000, 100000);
         rq[2 * o] = q::kMinMultiplier + static_cast<std::int32_t>(rng.next() >> 2);
-        rq[2 * o + 1] = random_i32(rng, wide ? -18 : -10, 0);
+        // t == 3: positive shifts too (the saturating left shift of the requantization).
+        rq[2 * o + 1] = random_i32(rng, wide ? -18 : -10, t == 3 ? 6 : 0);
       }
       q::linear(w, b, rq, out, in, x, 96, n, y, 96, -32767, 32767);
       q::linear_reference(w, b, rq, out, in, x, 96, n, y_ref, 96, -32767, 32767);
 #if defined(__x86_64__)
-      static std::int16_t y_sse2[7 * 96];
+      static std::int16_t y_sse2[7 * 96], y_avx2[7 * 96];
       q::linear_sse2(w, b, rq, out, in, x, 96, n, y_sse2, 96, -32767, 32767);
+      q::linear_avx2_twin(w, b, rq, out, in, x, 96, n, y_avx2, 96, -32767, 32767);
 #endif
       for (int r = 0; r < n; ++r)
         for (int o = 0; o < out; ++o) {
           REQUIRE(y[r * 96 + o] == y_ref[r * 96 + o]);
 #if defined(__x86_64__)
           REQUIRE(y_sse2[r * 96 + o] == y_ref[r * 96 + o]);
+          REQUIRE(y_avx2[r * 96 + o] == y_ref[r * 96 + o]);
 #endif
           double acc = b[o];
           for (int i = 0; i < in; ++i) acc += static_cast<double>(w[o * in + i]) * x[r * 96 + i];
@@ -176,14 +179,16 @@ TEST_CASE("int16-weight linear: the build's twin equals the reference; the refer
       q::linear(w, b, rq, out, in, x, 96, n, y, 96, -32767, 32767);
       q::linear_reference(w, b, rq, out, in, x, 96, n, y_ref, 96, -32767, 32767);
 #if defined(__x86_64__)
-      static std::int16_t y_sse2[7 * 96];
+      static std::int16_t y_sse2[7 * 96], y_avx2[7 * 96];
       q::linear_sse2(w, b, rq, out, in, x, 96, n, y_sse2, 96, -32767, 32767);
+      q::linear_avx2_twin(w, b, rq, out, in, x, 96, n, y_avx2, 96, -32767, 32767);
 #endif
       for (int r = 0; r < n; ++r)
         for (int o = 0; o < out; ++o) {
           REQUIRE(y[r * 96 + o] == y_ref[r * 96 + o]);
 #if defined(__x86_64__)
           REQUIRE(y_sse2[r * 96 + o] == y_ref[r * 96 + o]);
+          REQUIRE(y_avx2[r * 96 + o] == y_ref[r * 96 + o]);
 #endif
           double acc = b[o];
           for (int i = 0; i < in; ++i) acc += static_cast<double>(w[o * in + i]) * x[r * 96 + i];

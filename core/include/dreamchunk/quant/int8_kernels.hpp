@@ -39,13 +39,18 @@ void linear(const std::int16_t* W, const std::int32_t* bias, const std::int32_t*
 void linear_reference(const std::int16_t* W, const std::int32_t* bias, const std::int32_t* requant,
                       int out, int in, const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy,
                       std::int32_t lo, std::int32_t hi);
-// The name of the twin linear() runs on this build ("reference", "sse2", "avx2", "neon",
-// "m7-smlad").
+// The name of the twin linear() runs on this build ("reference", "sse2", "avx2",
+// "avx512-vnni", "neon", "m7-smlad").
 const char* linear_variant();
 #if defined(__x86_64__)
 // x86-64 runs AVX2 where the CPU has it: the SSE2 twin stays reachable for its test.
 void linear_sse2(const std::int8_t* W, const std::int32_t* bias, const std::int32_t* requant, int out, int in,
                  const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy, std::int32_t lo, std::int32_t hi);
+// The AVX2 twin where the CPU has it (else the reference): linear() prefers AVX-512 VNNI.
+void linear_avx2_twin(const std::int8_t* W, const std::int32_t* bias, const std::int32_t* requant, int out, int in,
+                      const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy, std::int32_t lo, std::int32_t hi);
+void linear_avx2_twin(const std::int16_t* W, const std::int32_t* bias, const std::int32_t* requant, int out, int in,
+                      const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy, std::int32_t lo, std::int32_t hi);
 void linear_sse2(const std::int16_t* W, const std::int32_t* bias, const std::int32_t* requant, int out, int in,
                  const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy, std::int32_t lo, std::int32_t hi);
 #endif
