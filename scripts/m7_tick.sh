@@ -5,13 +5,15 @@
 # firmware/m7_tick and runs it with `-icount shift=0`. Prints instructions per tick,
 # the replay hash against the host's, and the image's flash and RAM.
 # Usage: scripts/m7_tick.sh [lewm|ebjepa] [latent bits 8|16] [activation bits 8|16] [weight bits 8|16]
-# (the shipped models/so101_pick_insert/lewm.int8.dcm: scripts/m7_tick.sh lewm 16 16 16)
+# The defaults, lewm 16 16 16, run the shipped models/so101_pick_insert/lewm.int8.dcm
+# itself (scripts/quantize_models.sh); other variants are quantized here with the same
+# calibration (the all-int8 LeWM: scripts/m7_tick.sh lewm 8 8 8).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 wm=${1:-lewm}
-latent_bits=${2:-8}
-activation_bits=${3:-8}
-weight_bits=${4:-8}
+latent_bits=${2:-16}
+activation_bits=${3:-16}
+weight_bits=${4:-16}
 work=$PWD/build/m7_tick
 bin=build/host/sim_host/dreamchunk
 mkdir -p "$work"
@@ -22,12 +24,18 @@ cmake --build build/host --target dreamchunk -j1 > /dev/null
     --seed 7 --out "$work/calib.bin" > /dev/null
 [ -f "$work/heldout.bin" ] || "$bin" collect --task so101_pick_insert --episodes 10 --sigma-e 0.2 --backlash-deg 1 \
     --seed 101 --out "$work/heldout.bin" > /dev/null
-"$bin" quantize --in "models/so101_pick_insert/$wm.dcm" --calib "$work/calib.bin" --out "$work/${wm}_int8.dcm" \
-    --heldout "$work/heldout.bin" --latent-bits "$latent_bits" --activation-bits "$activation_bits" \
-    --weight-bits "$weight_bits"
-"$bin" m7-record --int8 "$work/${wm}_int8.dcm" --demos "$work/heldout.bin" --out "$work/recording.bin" --ticks 120
+model="$work/${wm}_int8.dcm"
+if [ "$wm/$latent_bits/$activation_bits/$weight_bits" = lewm/16/16/16 ] && [ -f models/so101_pick_insert/lewm.int8.dcm ]; then
+  model=$PWD/models/so101_pick_insert/lewm.int8.dcm
+  "$bin" info "$model" | head -1
+else
+  "$bin" quantize --in "models/so101_pick_insert/$wm.dcm" --calib "$work/calib.bin" --out "$model" \
+      --heldout "$work/heldout.bin" --latent-bits "$latent_bits" --activation-bits "$activation_bits" \
+      --weight-bits "$weight_bits"
+fi
+"$bin" m7-record --int8 "$model" --demos "$work/heldout.bin" --out "$work/recording.bin" --ticks 120
 
-cmake --preset cortex-m7 -DDC_M7_TICK_MODEL="$work/${wm}_int8.dcm" -DDC_M7_TICK_RECORDING="$work/recording.bin" \
+cmake --preset cortex-m7 -DDC_M7_TICK_MODEL="$model" -DDC_M7_TICK_RECORDING="$work/recording.bin" \
     -DDC_M7_TICK_LATENT_BITS="$latent_bits" > /dev/null
 cmake --build build/cortex-m7 --target m7_tick -j1 > /dev/null
 elf=build/cortex-m7/firmware/m7_tick.elf

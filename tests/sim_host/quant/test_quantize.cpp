@@ -16,7 +16,8 @@ using namespace dc;
 
 namespace {
 
-void check_model(const char* wm, int latent_bits = 8, int activation_bits = 8, double agreement_floor = 0.5) {
+void check_model(const char* wm, int latent_bits = 8, int activation_bits = 8, double agreement_floor = 0.5,
+                 int weight_bits = 8) {
   const std::string models = std::string(DC_SHIPPED_MODELS_DIR) + "/so101_pick_insert/";
   train::LoadedModel fm, pm;
   sim::DemoSet calib, held;
@@ -30,20 +31,22 @@ void check_model(const char* wm, int latent_bits = 8, int activation_bits = 8, d
   quant::QuantizeOptions opt;
   opt.latent_bits = latent_bits;
   opt.activation_bits = activation_bits;
+  opt.weight_bits = weight_bits;
   REQUIRE(quant::quantize_jepa(fm.view, calib, opt, "{}", &a, &rep, &error));
   REQUIRE(quant::quantize_jepa(fm.view, calib, opt, "{}", &b, &rep, &error));
   CHECK(a == b);  // deterministic
   CHECK(rep.saturated_multipliers == 0);
-  CHECK(a.size() * 3 < fm.size);  // int8 weights: under a third of the float file
+  // int8 weights: under a third of the float file; int16 weights: under two thirds.
+  CHECK(a.size() * 3 < fm.size * (weight_bits == 16 ? 2 : 1));
   ModelView qv;
   REQUIRE(parse_model(ByteSpan{a.data(), a.size()}, &qv) == Error::kOk);
   CHECK(qv.kind == ModelKind::kJepaInt8);
   quant::AgreementReport ar;
   REQUIRE(quant::measure_agreement(fm.view, qv, pm.view, held, 10, 1, &ar, &error));
   const double agree = static_cast<double>(ar.agreeing) / static_cast<double>(ar.ticks);
-  std::printf("%s int8 (latent %d, activations %d bits) vs float, N = 10, %zu held-out ticks: same choice %.1f %% (float on the latent grid %.1f %%; clear-margin ticks %.1f %%); "
+  std::printf("%s int8 (latent %d, activations %d, weights %d bits) vs float, N = 10, %zu held-out ticks: same choice %.1f %% (float on the latent grid %.1f %%; clear-margin ticks %.1f %%); "
               "latent relative error encode %.4f, dreams 1 step %.4f, %d steps %.4f\n",
-              wm, latent_bits, activation_bits, ar.ticks, 100.0 * agree, 100.0 * static_cast<double>(ar.grid_agreeing) / static_cast<double>(ar.ticks),
+              wm, latent_bits, activation_bits, weight_bits, ar.ticks, 100.0 * agree, 100.0 * static_cast<double>(ar.grid_agreeing) / static_cast<double>(ar.ticks),
               100.0 * static_cast<double>(ar.clear_agreeing) / static_cast<double>(ar.clear_ticks),
               ar.encode_rel_error, ar.dream_rel_error_first, ar.chunk - 1, ar.dream_rel_error_last);
   CHECK(ar.ticks > 300);
@@ -58,6 +61,8 @@ TEST_CASE("quantize: LeWM") { check_model("lewm"); }
 #ifndef DC_QUANTIZE_TEST_ONE_CASE
 TEST_CASE("quantize: EB-JEPA") { check_model("ebjepa"); }
 TEST_CASE("quantize: LeWM, int16 latent and activations") { check_model("lewm", 16, 16, 0.85); }
+// The shipped variant (models/so101_pick_insert/lewm.int8.dcm, scripts/quantize_models.sh).
+TEST_CASE("quantize: LeWM, int16 latent, activations and weights") { check_model("lewm", 16, 16, 0.97, 16); }
 #endif
 
 TEST_CASE("quantize: refuses a model that is not a float JEPA") {
