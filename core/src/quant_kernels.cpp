@@ -138,6 +138,29 @@ std::int64_t dot(const std::int16_t* a, const std::int16_t* b, int dim) {
 }  // namespace q
 }  // namespace dc
 
+namespace dc {
+namespace q {
+namespace {
+// The requantized z is first clamped to +-65535: beyond it y + z saturates either way
+// (|y| <= 32767), and the int32 sum cannot overflow.
+template <class Z>
+void add_requantized_impl(std::int16_t* y, const Z* z, int dim, std::int32_t m, std::int32_t shift) {
+  for (int i = 0; i < dim; ++i) {
+    const std::int32_t r = clamp_i32(multiply_by_quantized_multiplier(z[i], m, shift), -65535, 65535);
+    y[i] = static_cast<std::int16_t>(clamp_i32(y[i] + r, -32767, 32767));
+  }
+}
+}  // namespace
+
+void add_requantized_reference(std::int16_t* y, const std::int8_t* z, int dim, std::int32_t m, std::int32_t shift) {
+  add_requantized_impl(y, z, dim, m, shift);
+}
+void add_requantized_reference(std::int16_t* y, const std::int16_t* z, int dim, std::int32_t m, std::int32_t shift) {
+  add_requantized_impl(y, z, dim, m, shift);
+}
+}  // namespace q
+}  // namespace dc
+
 // ---------------------------------------------------------------------------------------
 // The norms' optimised twin: x86-64 AVX2, chosen at run time like linear_avx2. Eight
 // elements per step, the same integer operations as the reference, vectorised with two
@@ -318,12 +341,41 @@ DC_Q_AVX2 void layer_norm_avx2(const std::int16_t* X, int ldx, int n, int dim, c
   }
 }
 
+DC_Q_AVX2 inline __m256i load8_i8(const std::int8_t* p) {
+  return _mm256_cvtepi8_epi32(_mm_loadl_epi64(reinterpret_cast<const __m128i*>(p)));
+}
+DC_Q_AVX2 inline __m256i load8(const std::int8_t* p) { return load8_i8(p); }
+DC_Q_AVX2 inline __m256i load8(const std::int16_t* p) { return load8_i16(p); }
+
+template <class Z>
+DC_Q_AVX2 void add_requantized_avx2(std::int16_t* y, const Z* z, int dim, std::int32_t m, std::int32_t shift) {
+  const int end = dim / 8 * 8;
+  for (int i = 0; i < end; i += 8) {
+    const __m256i v = _mm256_add_epi32(load8_i16(y + i), clamp8(mbqm8(load8(z + i), m, shift), -65535, 65535));
+    store8_i16(y + i, clamp8(v, -32767, 32767));
+  }
+  add_requantized_impl(y + end, z + end, dim - end, m, shift);
+}
+
 bool norms_have_avx2() {
   static const bool has = __builtin_cpu_supports("avx2");
   return has;
 }
 
 }  // namespace
+
+void add_requantized(std::int16_t* y, const std::int8_t* z, int dim, std::int32_t m, std::int32_t shift) {
+  if (norms_have_avx2())
+    add_requantized_avx2(y, z, dim, m, shift);
+  else
+    add_requantized_reference(y, z, dim, m, shift);
+}
+void add_requantized(std::int16_t* y, const std::int16_t* z, int dim, std::int32_t m, std::int32_t shift) {
+  if (norms_have_avx2())
+    add_requantized_avx2(y, z, dim, m, shift);
+  else
+    add_requantized_reference(y, z, dim, m, shift);
+}
 
 const char* norm_variant() { return norms_have_avx2() ? "avx2" : "reference"; }
 
@@ -360,6 +412,13 @@ namespace dc {
 namespace q {
 
 const char* norm_variant() { return "reference"; }
+
+void add_requantized(std::int16_t* y, const std::int8_t* z, int dim, std::int32_t m, std::int32_t shift) {
+  add_requantized_reference(y, z, dim, m, shift);
+}
+void add_requantized(std::int16_t* y, const std::int16_t* z, int dim, std::int32_t m, std::int32_t shift) {
+  add_requantized_reference(y, z, dim, m, shift);
+}
 
 void rms_norm_silu(std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma, const NormParams& p,
                    const std::int16_t* lut) {

@@ -405,11 +405,16 @@ namespace {
 
 // AVX2 (x86-64-v3), chosen at run time: the build stays baseline x86-64, this one
 // function is compiled for AVX2 and used when the CPU reports it.
+__attribute__((target("avx2"))) inline void requantize_row_avx2(const std::int32_t* acc, const std::int32_t* bias,
+                                                                const std::int32_t* rq, int out, std::int16_t* y,
+                                                                std::int32_t lo, std::int32_t hi);
+
 __attribute__((target("avx2"))) void linear_avx2(const std::int8_t* W, const std::int32_t* bias,
                                                  const std::int32_t* requant, int out, int in, const std::int16_t* X,
                                                  int ldx, int n, std::int16_t* Y, int ldy, std::int32_t lo,
                                                  std::int32_t hi) {
   const int tail = in / 16 * 16;
+  alignas(32) std::int32_t sums[1024];  // the loader's widest layer; requantized 8 at a time
   for (int r = 0; r < n; ++r) {
     const std::int16_t* x = X + static_cast<long>(r) * ldx;
     std::int16_t* y = Y + static_cast<long>(r) * ldy;
@@ -437,17 +442,18 @@ __attribute__((target("avx2"))) void linear_avx2(const std::int8_t* W, const std
       _mm_store_si128(reinterpret_cast<__m128i*>(acc), sum);
       for (int k = 0; k < 4; ++k) {
         const std::int8_t* w = w0 + static_cast<long>(k) * in;
-        std::int32_t a = bias[o + k] + acc[k];
+        std::int32_t a = acc[k];
         for (int i = tail; i < in; ++i) a += w[i] * x[i];
-        y[o + k] = requantize(a, requant + 2 * (o + k), lo, hi);
+        sums[o + k] = a;
       }
     }
     for (; o < out; ++o) {
       const std::int8_t* w = W + static_cast<long>(o) * in;
-      std::int32_t a = bias[o];
+      std::int32_t a = 0;
       for (int i = 0; i < in; ++i) a += w[i] * x[i];
-      y[o] = requantize(a, requant + 2 * o, lo, hi);
+      sums[o] = a;
     }
+    requantize_row_avx2(sums, bias, requant, out, y, lo, hi);
   }
 }
 
@@ -674,7 +680,7 @@ bool cpu_has_vnni() {
 #if DC_Q_LINEAR_SSE2
 void linear_avx2_twin(const std::int8_t* W, const std::int32_t* bias, const std::int32_t* requant, int out, int in,
                       const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy, std::int32_t lo, std::int32_t hi) {
-  if (cpu_has_avx2())
+  if (cpu_has_avx2() && out <= 1024)
     linear_avx2(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
   else
     linear_reference(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
@@ -714,7 +720,7 @@ void linear(const std::int8_t* W, const std::int32_t* bias, const std::int32_t* 
 #elif DC_Q_LINEAR_SSE2
   if (cpu_has_vnni() && out <= 1024)
     linear_vnni(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
-  else if (cpu_has_avx2())
+  else if (cpu_has_avx2() && out <= 1024)
     linear_avx2(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
   else
     linear_sse2(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);

@@ -325,6 +325,30 @@ TEST_CASE("RMSNorm + SiLU and LayerNorm: the build's twins equal the references 
   }
 }
 
+TEST_CASE("the predictor's residual: the build's twin equals the reference") {
+  Pcg32 rng(9);
+  static std::int16_t y[77], yr[77], z16[77];
+  static std::int8_t z8[77];
+  for (int t = 0; t < 300; ++t) {
+    const int dim = 1 + static_cast<int>(rng.bounded(77));
+    for (int i = 0; i < 77; ++i) {
+      y[i] = yr[i] = static_cast<std::int16_t>(random_i32(rng, -32767, 32767));
+      z8[i] = static_cast<std::int8_t>(random_i32(rng, -127, 127));
+      z16[i] = static_cast<std::int16_t>(random_i32(rng, -32767, 32767));
+    }
+    const std::int32_t m = q::kMinMultiplier + static_cast<std::int32_t>(rng.next() >> 2);
+    const std::int32_t shift = random_i32(rng, -20, 30);  // both branches, saturation included
+    if (t % 2 == 0) {
+      q::add_requantized(y, z8, dim, m, shift);
+      q::add_requantized_reference(yr, z8, dim, m, shift);
+    } else {
+      q::add_requantized(y, z16, dim, m, shift);
+      q::add_requantized_reference(yr, z16, dim, m, shift);
+    }
+    for (int i = 0; i < 77; ++i) REQUIRE(y[i] == yr[i]);
+  }
+}
+
 TEST_CASE("int8 distance and dot are exact") {
   Pcg32 rng(7);
   static std::int8_t a[300], b[300];

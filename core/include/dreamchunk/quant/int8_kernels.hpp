@@ -83,6 +83,13 @@ void layer_norm_reference(const std::int16_t* X, int ldx, int n, int dim, const 
 // The name of the norms' twin on this build ("reference", "avx2").
 const char* norm_variant();
 
+// The predictor's residual: y[i] = clamp(y[i] + MBQM(z[i], m, shift), -32767, 32767) for
+// i < dim (z from the latent step to the LayerNorm's input step). Twins as the norms.
+void add_requantized(std::int16_t* y, const std::int8_t* z, int dim, std::int32_t m, std::int32_t shift);
+void add_requantized(std::int16_t* y, const std::int16_t* z, int dim, std::int32_t m, std::int32_t shift);
+void add_requantized_reference(std::int16_t* y, const std::int8_t* z, int dim, std::int32_t m, std::int32_t shift);
+void add_requantized_reference(std::int16_t* y, const std::int16_t* z, int dim, std::int32_t m, std::int32_t shift);
+
 // Exact squared Euclidean distance and dot product of two int8 vectors (dim <= 65536),
 // and of two int16 vectors in int64 (dim <= 2^32).
 std::int32_t squared_distance(const std::int8_t* a, const std::int8_t* b, int dim);

@@ -157,14 +157,8 @@ class JepaQuantModel {
     pred1_.apply_norm_silu(b_, kW, n, a_, kW);
     pred2_.apply(a_, kW, n, b_, kW, -32767, 32767);
     const std::int32_t rm = qp_[kQpResidualMultiplier], rs = qp_[kQpResidualShift];
-    for (int r = 0; r < n; ++r) {
-      std::int16_t* row = b_ + r * kW;
-      const Latent* zr = z + static_cast<long>(r) * ldz;
-      for (int i = 0; i < latent_; ++i) {
-        const std::int32_t v = row[i] + q::multiply_by_quantized_multiplier(zr[i], rm, rs);
-        row[i] = static_cast<std::int16_t>(q::clamp_i32(v, -32767, 32767));  // pred(.) + z
-      }
-    }
+    for (int r = 0; r < n; ++r)  // pred(.) + z
+      q::add_requantized(b_ + r * kW, z + static_cast<long>(r) * ldz, latent_, rm, rs);
     q::layer_norm(b_, kW, n, latent_, pred_ln_gamma_, pred_ln_beta_, pred_ln_, z_next, ldn);
   }
 
