@@ -27,6 +27,12 @@ inline std::int16_t requantize(std::int32_t acc, const std::int32_t* rq, std::in
   return static_cast<std::int16_t>(clamp_i32(multiply_by_quantized_multiplier(acc, rq[0], rq[1]), lo, hi));
 }
 
+// int16 weights: (multiplier, shift, pre-shift) per channel.
+inline std::int16_t requantize_wide(std::int64_t acc, const std::int32_t* rq, std::int32_t lo, std::int32_t hi) {
+  return static_cast<std::int16_t>(
+      clamp_i32(multiply_by_quantized_multiplier(rounding_narrow_i64(acc, rq[2]), rq[0], rq[1]), lo, hi));
+}
+
 #if DC_Q_LINEAR_M7
 // One input row, re-ordered per group of four as (x0, x2, x1, x3): SXTB16 of a weight
 // word gives (w0, w2), of the word rotated by 8 (w1, w3), so each pairs with one word
@@ -109,6 +115,77 @@ void linear_m7(const std::int8_t* W, const std::int32_t* bias, const std::int32_
     }
   }
 }
+
+// int16 weights: SMLALD, two 16 x 16 MACs into a 64-bit accumulator, straight from the
+// weight and activation words (no unpacking); two outputs share each activation load.
+void linear_w16_m7(const std::int16_t* W, const std::int32_t* bias, const std::int32_t* requant, int out, int in,
+                   const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy, std::int32_t lo,
+                   std::int32_t hi) {
+  const int pairs = in / 2, tail = pairs * 2, quads = in / 4;
+  // LDRD needs word-aligned rows: an even `in`, aligned W and X rows (else the C loop).
+  const bool w_aligned = in % 2 == 0 && (reinterpret_cast<std::uintptr_t>(W) & 3u) == 0;
+  for (int r = 0; r < n; ++r) {
+    const std::int16_t* x = X + static_cast<long>(r) * ldx;
+    std::int16_t* y = Y + static_cast<long>(r) * ldy;
+    const bool aligned = w_aligned && (reinterpret_cast<std::uintptr_t>(x) & 3u) == 0;
+    int o = 0;
+    for (; o + 1 < out; o += 2) {
+      const std::int16_t* w0 = W + static_cast<long>(o) * in;
+      const std::int16_t* w1 = w0 + in;
+      std::int64_t a0 = bias[o], a1 = bias[o + 1];
+      int g = 0;
+      if (aligned && quads > 0) {
+        // Per group of four inputs: LDRD of the row, LDRD of each weight row, four
+        // SMLALD into two 64-bit accumulators: 8 MACs in 9 instructions with the loop.
+        auto l0 = static_cast<std::uint32_t>(a0), h0 = static_cast<std::uint32_t>(a0 >> 32);
+        auto l1 = static_cast<std::uint32_t>(a1), h1 = static_cast<std::uint32_t>(a1 >> 32);
+        const std::int16_t* xp = x;
+        const std::int16_t* p0 = w0;
+        const std::int16_t* p1 = w1;
+        std::uint32_t x01, x23, u0, u1;
+        int count = quads;
+        __asm__ volatile(
+            "1:\n"
+            "ldrd %[x01], %[x23], [%[xp]], #8\n"
+            "ldrd %[u0], %[u1], [%[p0]], #8\n"
+            "smlald %[l0], %[h0], %[u0], %[x01]\n"
+            "smlald %[l0], %[h0], %[u1], %[x23]\n"
+            "ldrd %[u0], %[u1], [%[p1]], #8\n"
+            "smlald %[l1], %[h1], %[u0], %[x01]\n"
+            "smlald %[l1], %[h1], %[u1], %[x23]\n"
+            "subs %[count], %[count], #1\n"
+            "bne 1b\n"
+            : [l0] "+r"(l0), [h0] "+r"(h0), [l1] "+r"(l1), [h1] "+r"(h1), [xp] "+r"(xp), [p0] "+r"(p0),
+              [p1] "+r"(p1), [count] "+r"(count), [x01] "=&r"(x01), [x23] "=&r"(x23), [u0] "=&r"(u0),
+              [u1] "=&r"(u1)
+            :
+            : "cc", "memory");
+        a0 = static_cast<std::int64_t>((static_cast<std::uint64_t>(h0) << 32) | l0);
+        a1 = static_cast<std::int64_t>((static_cast<std::uint64_t>(h1) << 32) | l1);
+        g = 2 * quads;
+      }
+      for (; g < pairs; ++g) {
+        const auto xv = static_cast<std::int32_t>(load_u32(x + 2 * g));
+        a0 = __smlald(static_cast<std::int32_t>(load_u32(w0 + 2 * g)), xv, a0);
+        a1 = __smlald(static_cast<std::int32_t>(load_u32(w1 + 2 * g)), xv, a1);
+      }
+      for (int i = tail; i < in; ++i) {
+        a0 += static_cast<std::int32_t>(w0[i]) * x[i];
+        a1 += static_cast<std::int32_t>(w1[i]) * x[i];
+      }
+      y[o] = requantize_wide(a0, requant + 3 * o, lo, hi);
+      y[o + 1] = requantize_wide(a1, requant + 3 * o + 3, lo, hi);
+    }
+    for (; o < out; ++o) {
+      const std::int16_t* w0 = W + static_cast<long>(o) * in;
+      std::int64_t a0 = bias[o];
+      for (int g = 0; g < pairs; ++g)
+        a0 = __smlald(static_cast<std::int32_t>(load_u32(w0 + 2 * g)), static_cast<std::int32_t>(load_u32(x + 2 * g)), a0);
+      for (int i = tail; i < in; ++i) a0 += static_cast<std::int32_t>(w0[i]) * x[i];
+      y[o] = requantize_wide(a0, requant + 3 * o, lo, hi);
+    }
+  }
+}
 #endif
 
 #if DC_Q_LINEAR_NEON
@@ -135,8 +212,139 @@ void linear_neon(const std::int8_t* W, const std::int32_t* bias, const std::int3
 }
 #endif
 
+#if DC_Q_LINEAR_NEON
+// int16 weights: VMULL (16 x 16 -> 32) then VPADAL into int64 lanes: exact.
+void linear_w16_neon(const std::int16_t* W, const std::int32_t* bias, const std::int32_t* requant, int out, int in,
+                     const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy, std::int32_t lo,
+                     std::int32_t hi) {
+  const int tail = in / 8 * 8;
+  for (int r = 0; r < n; ++r) {
+    const std::int16_t* x = X + static_cast<long>(r) * ldx;
+    std::int16_t* y = Y + static_cast<long>(r) * ldy;
+    for (int o = 0; o < out; ++o) {
+      const std::int16_t* w = W + static_cast<long>(o) * in;
+      int64x2_t acc = vdupq_n_s64(0);
+      for (int i = 0; i < tail; i += 8) {
+        const int16x8_t wv = vld1q_s16(w + i);
+        const int16x8_t xv = vld1q_s16(x + i);
+        acc = vpadalq_s32(acc, vmull_s16(vget_low_s16(wv), vget_low_s16(xv)));
+        acc = vpadalq_s32(acc, vmull_high_s16(wv, xv));
+      }
+      std::int64_t a = bias[o] + vaddvq_s64(acc);
+      for (int i = tail; i < in; ++i) a += static_cast<std::int32_t>(w[i]) * x[i];
+      y[o] = requantize_wide(a, requant + 3 * o, lo, hi);
+    }
+  }
+}
+#endif
+
 #if DC_Q_LINEAR_SSE2
+// int16 weights: PMADDWD gives int32 pair sums (|sum| <= 2 x 32767^2 < 2^31, the
+// activations never hold -32768); each is split into its high and low 16 bits, summed
+// in int32 lanes that cannot overflow for in <= 2^16, and recombined in int64.
+inline std::int64_t wide_total(std::int64_t hi, std::int64_t lo) { return hi * 65536 + lo; }
+
+inline std::int64_t hsum_wide_sse2(__m128i hi, __m128i lo) {
+  alignas(16) std::int32_t h[4], l[4];
+  _mm_store_si128(reinterpret_cast<__m128i*>(h), hi);
+  _mm_store_si128(reinterpret_cast<__m128i*>(l), lo);
+  return wide_total(static_cast<std::int64_t>(h[0]) + h[1] + h[2] + h[3],
+                    static_cast<std::int64_t>(l[0]) + l[1] + l[2] + l[3]);
+}
 }  // namespace
+
+void linear_sse2(const std::int16_t* W, const std::int32_t* bias, const std::int32_t* requant, int out, int in,
+                 const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy, std::int32_t lo, std::int32_t hi) {
+  const int tail = in / 8 * 8;
+  const __m128i low16 = _mm_set1_epi32(0xFFFF);
+  for (int r = 0; r < n; ++r) {
+    const std::int16_t* x = X + static_cast<long>(r) * ldx;
+    std::int16_t* y = Y + static_cast<long>(r) * ldy;
+    int o = 0;
+    for (; o + 1 < out; o += 2) {  // two outputs share each activation load
+      const std::int16_t* w0 = W + static_cast<long>(o) * in;
+      const std::int16_t* w1 = w0 + in;
+      __m128i h0 = _mm_setzero_si128(), l0 = h0, h1 = h0, l1 = h0;
+      for (int i = 0; i < tail; i += 8) {
+        const __m128i xv = _mm_loadu_si128(reinterpret_cast<const __m128i*>(x + i));
+        const __m128i p0 = _mm_madd_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(w0 + i)), xv);
+        const __m128i p1 = _mm_madd_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(w1 + i)), xv);
+        h0 = _mm_add_epi32(h0, _mm_srai_epi32(p0, 16));
+        l0 = _mm_add_epi32(l0, _mm_and_si128(p0, low16));
+        h1 = _mm_add_epi32(h1, _mm_srai_epi32(p1, 16));
+        l1 = _mm_add_epi32(l1, _mm_and_si128(p1, low16));
+      }
+      std::int64_t a0 = bias[o] + hsum_wide_sse2(h0, l0), a1 = bias[o + 1] + hsum_wide_sse2(h1, l1);
+      for (int i = tail; i < in; ++i) {
+        a0 += static_cast<std::int32_t>(w0[i]) * x[i];
+        a1 += static_cast<std::int32_t>(w1[i]) * x[i];
+      }
+      y[o] = requantize_wide(a0, requant + 3 * o, lo, hi);
+      y[o + 1] = requantize_wide(a1, requant + 3 * o + 3, lo, hi);
+    }
+    for (; o < out; ++o) {
+      const std::int16_t* w = W + static_cast<long>(o) * in;
+      std::int64_t a = bias[o];
+      for (int i = 0; i < in; ++i) a += static_cast<std::int32_t>(w[i]) * x[i];
+      y[o] = requantize_wide(a, requant + 3 * o, lo, hi);
+    }
+  }
+}
+
+namespace {
+__attribute__((target("avx2"))) std::int64_t hsum_wide_avx2(__m256i hi, __m256i lo) {
+  alignas(32) std::int32_t h[8], l[8];
+  _mm256_store_si256(reinterpret_cast<__m256i*>(h), hi);
+  _mm256_store_si256(reinterpret_cast<__m256i*>(l), lo);
+  std::int64_t sh = 0, sl = 0;
+  for (int k = 0; k < 8; ++k) {
+    sh += h[k];
+    sl += l[k];
+  }
+  return wide_total(sh, sl);
+}
+
+__attribute__((target("avx2"))) void linear_w16_avx2(const std::int16_t* W, const std::int32_t* bias,
+                                                     const std::int32_t* requant, int out, int in,
+                                                     const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy,
+                                                     std::int32_t lo, std::int32_t hi) {
+  const int tail = in / 16 * 16;
+  const __m256i low16 = _mm256_set1_epi32(0xFFFF);
+  for (int r = 0; r < n; ++r) {
+    const std::int16_t* x = X + static_cast<long>(r) * ldx;
+    std::int16_t* y = Y + static_cast<long>(r) * ldy;
+    int o = 0;
+    for (; o + 1 < out; o += 2) {
+      const std::int16_t* w0 = W + static_cast<long>(o) * in;
+      const std::int16_t* w1 = w0 + in;
+      __m256i h0 = _mm256_setzero_si256(), l0 = h0, h1 = h0, l1 = h0;
+      for (int i = 0; i < tail; i += 16) {
+        const __m256i xv = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(x + i));
+        const __m256i p0 = _mm256_madd_epi16(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(w0 + i)), xv);
+        const __m256i p1 = _mm256_madd_epi16(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(w1 + i)), xv);
+        h0 = _mm256_add_epi32(h0, _mm256_srai_epi32(p0, 16));
+        l0 = _mm256_add_epi32(l0, _mm256_and_si256(p0, low16));
+        h1 = _mm256_add_epi32(h1, _mm256_srai_epi32(p1, 16));
+        l1 = _mm256_add_epi32(l1, _mm256_and_si256(p1, low16));
+      }
+      std::int64_t a0 = bias[o] + hsum_wide_avx2(h0, l0), a1 = bias[o + 1] + hsum_wide_avx2(h1, l1);
+      for (int i = tail; i < in; ++i) {
+        a0 += static_cast<std::int32_t>(w0[i]) * x[i];
+        a1 += static_cast<std::int32_t>(w1[i]) * x[i];
+      }
+      y[o] = requantize_wide(a0, requant + 3 * o, lo, hi);
+      y[o + 1] = requantize_wide(a1, requant + 3 * o + 3, lo, hi);
+    }
+    for (; o < out; ++o) {
+      const std::int16_t* w = W + static_cast<long>(o) * in;
+      std::int64_t a = bias[o];
+      for (int i = 0; i < in; ++i) a += static_cast<std::int32_t>(w[i]) * x[i];
+      y[o] = requantize_wide(a, requant + 3 * o, lo, hi);
+    }
+  }
+}
+}  // namespace
+
 
 inline __m128i widen_weights(const std::int8_t* w) {
   const __m128i w8 = _mm_loadl_epi64(reinterpret_cast<const __m128i*>(w));
@@ -197,11 +405,16 @@ namespace {
 
 // AVX2 (x86-64-v3), chosen at run time: the build stays baseline x86-64, this one
 // function is compiled for AVX2 and used when the CPU reports it.
+__attribute__((target("avx2"))) inline void requantize_row_avx2(const std::int32_t* acc, const std::int32_t* bias,
+                                                                const std::int32_t* rq, int out, std::int16_t* y,
+                                                                std::int32_t lo, std::int32_t hi);
+
 __attribute__((target("avx2"))) void linear_avx2(const std::int8_t* W, const std::int32_t* bias,
                                                  const std::int32_t* requant, int out, int in, const std::int16_t* X,
                                                  int ldx, int n, std::int16_t* Y, int ldy, std::int32_t lo,
                                                  std::int32_t hi) {
   const int tail = in / 16 * 16;
+  alignas(32) std::int32_t sums[1024];  // the loader's widest layer; requantized 8 at a time
   for (int r = 0; r < n; ++r) {
     const std::int16_t* x = X + static_cast<long>(r) * ldx;
     std::int16_t* y = Y + static_cast<long>(r) * ldy;
@@ -229,17 +442,18 @@ __attribute__((target("avx2"))) void linear_avx2(const std::int8_t* W, const std
       _mm_store_si128(reinterpret_cast<__m128i*>(acc), sum);
       for (int k = 0; k < 4; ++k) {
         const std::int8_t* w = w0 + static_cast<long>(k) * in;
-        std::int32_t a = bias[o + k] + acc[k];
+        std::int32_t a = acc[k];
         for (int i = tail; i < in; ++i) a += w[i] * x[i];
-        y[o + k] = requantize(a, requant + 2 * (o + k), lo, hi);
+        sums[o + k] = a;
       }
     }
     for (; o < out; ++o) {
       const std::int8_t* w = W + static_cast<long>(o) * in;
-      std::int32_t a = bias[o];
+      std::int32_t a = 0;
       for (int i = 0; i < in; ++i) a += w[i] * x[i];
-      y[o] = requantize(a, requant + 2 * o, lo, hi);
+      sums[o] = a;
     }
+    requantize_row_avx2(sums, bias, requant, out, y, lo, hi);
   }
 }
 
@@ -247,9 +461,238 @@ bool cpu_has_avx2() {
   static const bool has = __builtin_cpu_supports("avx2");
   return has;
 }
+
+// ---- AVX-512 VNNI (x86-64-v4 with VNNI, e.g. Zen 4, Ice Lake), chosen at run time.
+// VPDPWSSD multiplies int16 pairs and adds them to int32 lanes (no saturation): the
+// int8 weights widened to int16 (VPMOVSXBW) against the int16 activations, exact under
+// the loader's accumulator bounds. Tiles of 4 outputs x up to 4 candidates share each
+// weight and activation load; the sums go to a row buffer and are requantized eight
+// channels at a time (per-lane multiplier and shift, the same integer steps as
+// multiply_by_quantized_multiplier: a saturating left shift by max(shift, 0), the
+// rounding doubling high multiply as floor((x M + 2^30) / 2^31), which equals the
+// reference's for M >= 2^30, then the rounding right shift by max(-shift, 0)).
+
+__attribute__((target("avx2"))) inline void requantize_row_avx2(const std::int32_t* acc, const std::int32_t* bias,
+                                                                const std::int32_t* rq, int out, std::int16_t* y,
+                                                                std::int32_t lo, std::int32_t hi) {
+  const __m256i idx = _mm256_setr_epi32(0, 2, 4, 6, 1, 3, 5, 7);
+  const __m256i zero = _mm256_setzero_si256(), one = _mm256_set1_epi32(1);
+  const __m256i nudge = _mm256_set1_epi64x(std::int64_t{1} << 30);
+  const __m256i lov = _mm256_set1_epi32(lo), hiv = _mm256_set1_epi32(hi);
+  int o = 0;
+  for (; o + 7 < out; o += 8) {
+    const __m256i pa = _mm256_permutevar8x32_epi32(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(rq + 2 * o)), idx);
+    const __m256i pb = _mm256_permutevar8x32_epi32(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(rq + 2 * o + 8)), idx);
+    const __m256i m = _mm256_permute2x128_si256(pa, pb, 0x20);
+    const __m256i sh = _mm256_permute2x128_si256(pa, pb, 0x31);
+    const __m256i x = _mm256_add_epi32(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(acc + o)),
+                                       _mm256_loadu_si256(reinterpret_cast<const __m256i*>(bias + o)));
+    const __m256i left = _mm256_max_epi32(sh, zero);
+    const __m256i right = _mm256_max_epi32(_mm256_sub_epi32(zero, sh), zero);
+    const __m256i limit = _mm256_srlv_epi32(_mm256_set1_epi32(INT32_MAX), left);
+    const __m256i over = _mm256_cmpgt_epi32(x, limit);
+    const __m256i under = _mm256_cmpgt_epi32(_mm256_sub_epi32(_mm256_sub_epi32(zero, limit), one), x);
+    __m256i v = _mm256_sllv_epi32(x, left);
+    v = _mm256_blendv_epi8(v, _mm256_set1_epi32(INT32_MAX), over);
+    v = _mm256_blendv_epi8(v, _mm256_set1_epi32(INT32_MIN), under);
+    const __m256i even = _mm256_srli_epi64(_mm256_add_epi64(_mm256_mul_epi32(v, m), nudge), 31);
+    const __m256i odd = _mm256_slli_epi64(
+        _mm256_add_epi64(_mm256_mul_epi32(_mm256_srli_epi64(v, 32), _mm256_srli_epi64(m, 32)), nudge), 1);
+    const __m256i h = _mm256_blend_epi32(even, odd, 0xAA);
+    const __m256i mask = _mm256_sub_epi32(_mm256_sllv_epi32(one, right), one);
+    const __m256i remainder = _mm256_and_si256(h, mask);
+    const __m256i threshold = _mm256_sub_epi32(_mm256_srli_epi32(mask, 1), _mm256_cmpgt_epi32(zero, h));
+    const __m256i r = _mm256_sub_epi32(_mm256_srav_epi32(h, right), _mm256_cmpgt_epi32(remainder, threshold));
+    const __m256i c = _mm256_min_epi32(_mm256_max_epi32(r, lov), hiv);
+    _mm_storeu_si128(reinterpret_cast<__m128i*>(y + o),
+                     _mm_packs_epi32(_mm256_castsi256_si128(c), _mm256_extracti128_si256(c, 1)));
+  }
+  for (; o < out; ++o) y[o] = requantize(bias[o] + acc[o], rq + 2 * o, lo, hi);
+}
+
+#define DC_Q_VNNI __attribute__((target("avx512f,avx512bw,avx512vnni,avx2")))
+// GCC 12's AVX-512 headers pass _mm512_undefined_*() operands into masked builtins and
+// trip -Wmaybe-uninitialized (GCC bug 105593); the warning is about the header.
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#pragma GCC diagnostic ignored "-Wuninitialized"
+
+// The two 256-bit halves of a 512-bit accumulator, added (a shuffle, not
+// VEXTRACTI64X4: GCC 12's intrinsic trips -Wmaybe-uninitialized).
+DC_Q_VNNI inline __m256i fold256(__m512i a) {
+  return _mm256_add_epi32(_mm512_castsi512_si256(a), _mm512_castsi512_si256(_mm512_shuffle_i64x2(a, a, 0xEE)));
+}
+
+// Sums of four 16-lane accumulators -> four int32.
+DC_Q_VNNI inline __m128i hsum4(__m512i a0, __m512i a1, __m512i a2, __m512i a3) {
+  const __m256i b0 = fold256(a0);
+  const __m256i b1 = fold256(a1);
+  const __m256i b2 = fold256(a2);
+  const __m256i b3 = fold256(a3);
+  const __m256i h = _mm256_hadd_epi32(_mm256_hadd_epi32(b0, b1), _mm256_hadd_epi32(b2, b3));
+  return _mm_add_epi32(_mm256_castsi256_si128(h), _mm256_extracti128_si256(h, 1));
+}
+
+// acc[j * out + o + k] = sum_i W[o + k][i] X[r + j][i] for k < 4, j < R.
+template <int R>
+DC_Q_VNNI inline void tile_vnni(const std::int8_t* W, int in, int o, const std::int16_t* X, int ldx, int r,
+                                std::int32_t* acc, int out) {
+  const int tail = in / 32 * 32;
+  const std::int8_t* w0 = W + static_cast<long>(o) * in;
+  __m512i a[R][4];
+#pragma GCC unroll 4
+  for (int j = 0; j < R; ++j)
+#pragma GCC unroll 4
+    for (int k = 0; k < 4; ++k) a[j][k] = _mm512_setzero_si512();
+  for (int i = 0; i < tail; i += 32) {
+    __m512i w[4];
+#pragma GCC unroll 4
+    for (int k = 0; k < 4; ++k)
+      w[k] = _mm512_cvtepi8_epi16(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(w0 + static_cast<long>(k) * in + i)));
+#pragma GCC unroll 4
+    for (int j = 0; j < R; ++j) {
+      const __m512i xv = _mm512_loadu_si512(X + static_cast<long>(r + j) * ldx + i);
+#pragma GCC unroll 4
+      for (int k = 0; k < 4; ++k) a[j][k] = _mm512_dpwssd_epi32(a[j][k], w[k], xv);
+    }
+  }
+#pragma GCC unroll 4
+  for (int j = 0; j < R; ++j) {
+    alignas(16) std::int32_t s[4];
+    _mm_store_si128(reinterpret_cast<__m128i*>(s), hsum4(a[j][0], a[j][1], a[j][2], a[j][3]));
+    const std::int16_t* x = X + static_cast<long>(r + j) * ldx;
+    for (int k = 0; k < 4; ++k) {
+      const std::int8_t* w = w0 + static_cast<long>(k) * in;
+      std::int32_t t = s[k];
+      for (int i = tail; i < in; ++i) t += w[i] * x[i];
+      acc[j * out + o + k] = t;
+    }
+  }
+}
+
+DC_Q_VNNI void linear_vnni(const std::int8_t* W, const std::int32_t* bias, const std::int32_t* requant, int out, int in,
+                           const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy, std::int32_t lo,
+                           std::int32_t hi) {
+  constexpr int kRows = 4, kMaxOut = 1024;  // the loader's widest layer
+  alignas(32) std::int32_t acc[kRows * kMaxOut];
+  for (int r = 0; r < n; r += kRows) {
+    const int rows = n - r < kRows ? n - r : kRows;
+    int o = 0;
+    for (; o + 3 < out; o += 4) {
+      switch (rows) {
+        case 4: tile_vnni<4>(W, in, o, X, ldx, r, acc, out); break;
+        case 3: tile_vnni<3>(W, in, o, X, ldx, r, acc, out); break;
+        case 2: tile_vnni<2>(W, in, o, X, ldx, r, acc, out); break;
+        default: tile_vnni<1>(W, in, o, X, ldx, r, acc, out); break;
+      }
+    }
+    for (; o < out; ++o)
+      for (int j = 0; j < rows; ++j) {
+        const std::int8_t* w = W + static_cast<long>(o) * in;
+        const std::int16_t* x = X + static_cast<long>(r + j) * ldx;
+        std::int32_t t = 0;
+        for (int i = 0; i < in; ++i) t += w[i] * x[i];
+        acc[j * out + o] = t;
+      }
+    for (int j = 0; j < rows; ++j)
+      requantize_row_avx2(acc + j * out, bias, requant, out, Y + static_cast<long>(r + j) * ldy, lo, hi);
+  }
+}
+
+// int16 weights on AVX-512 (BW): VPMADDWD pair sums split into high and low 16 bits as
+// in the SSE2 twin, tiles of 4 outputs x up to 2 candidates, scalar requantization.
+template <int R>
+DC_Q_VNNI inline void tile_w16_avx512(const std::int16_t* W, const std::int32_t* bias, const std::int32_t* requant,
+                                      int in, int o, const std::int16_t* X, int ldx, int r, std::int16_t* Y, int ldy,
+                                      std::int32_t lo, std::int32_t hi) {
+  const int tail = in / 32 * 32;
+  const std::int16_t* w0 = W + static_cast<long>(o) * in;
+  const __m512i low16 = _mm512_set1_epi32(0xFFFF);
+  __m512i h[R][4], l[R][4];
+#pragma GCC unroll 4
+  for (int j = 0; j < R; ++j)
+#pragma GCC unroll 4
+    for (int k = 0; k < 4; ++k) h[j][k] = l[j][k] = _mm512_setzero_si512();
+  for (int i = 0; i < tail; i += 32) {
+    __m512i w[4];
+#pragma GCC unroll 4
+    for (int k = 0; k < 4; ++k) w[k] = _mm512_loadu_si512(w0 + static_cast<long>(k) * in + i);
+#pragma GCC unroll 4
+    for (int j = 0; j < R; ++j) {
+      const __m512i xv = _mm512_loadu_si512(X + static_cast<long>(r + j) * ldx + i);
+#pragma GCC unroll 4
+      for (int k = 0; k < 4; ++k) {
+        const __m512i p = _mm512_madd_epi16(w[k], xv);
+        h[j][k] = _mm512_add_epi32(h[j][k], _mm512_srai_epi32(p, 16));
+        l[j][k] = _mm512_add_epi32(l[j][k], _mm512_and_si512(p, low16));
+      }
+    }
+  }
+#pragma GCC unroll 4
+  for (int j = 0; j < R; ++j) {
+    alignas(16) std::int32_t sh[4], sl[4];
+    _mm_store_si128(reinterpret_cast<__m128i*>(sh), hsum4(h[j][0], h[j][1], h[j][2], h[j][3]));
+    _mm_store_si128(reinterpret_cast<__m128i*>(sl), hsum4(l[j][0], l[j][1], l[j][2], l[j][3]));
+    const std::int16_t* x = X + static_cast<long>(r + j) * ldx;
+    for (int k = 0; k < 4; ++k) {
+      const std::int16_t* w = w0 + static_cast<long>(k) * in;
+      std::int64_t t = bias[o + k] + static_cast<std::int64_t>(sh[k]) * 65536 + sl[k];
+      for (int i = tail; i < in; ++i) t += static_cast<std::int32_t>(w[i]) * x[i];
+      Y[static_cast<long>(r + j) * ldy + o + k] = requantize_wide(t, requant + 3 * (o + k), lo, hi);
+    }
+  }
+}
+
+DC_Q_VNNI void linear_w16_avx512(const std::int16_t* W, const std::int32_t* bias, const std::int32_t* requant, int out,
+                                 int in, const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy,
+                                 std::int32_t lo, std::int32_t hi) {
+  for (int r = 0; r < n; r += 2) {
+    const bool pair = r + 1 < n;
+    int o = 0;
+    for (; o + 3 < out; o += 4) {
+      if (pair)
+        tile_w16_avx512<2>(W, bias, requant, in, o, X, ldx, r, Y, ldy, lo, hi);
+      else
+        tile_w16_avx512<1>(W, bias, requant, in, o, X, ldx, r, Y, ldy, lo, hi);
+    }
+    for (; o < out; ++o)
+      for (int j = 0; j < (pair ? 2 : 1); ++j) {
+        const std::int16_t* w = W + static_cast<long>(o) * in;
+        const std::int16_t* x = X + static_cast<long>(r + j) * ldx;
+        std::int64_t t = bias[o];
+        for (int i = 0; i < in; ++i) t += static_cast<std::int32_t>(w[i]) * x[i];
+        Y[static_cast<long>(r + j) * ldy + o] = requantize_wide(t, requant + 3 * o, lo, hi);
+      }
+  }
+}
+
+#pragma GCC diagnostic pop
+
+bool cpu_has_vnni() {
+  static const bool has = __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") &&
+                          __builtin_cpu_supports("avx512vnni");
+  return has;
+}
 #endif
 
 }  // namespace
+
+#if DC_Q_LINEAR_SSE2
+void linear_avx2_twin(const std::int8_t* W, const std::int32_t* bias, const std::int32_t* requant, int out, int in,
+                      const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy, std::int32_t lo, std::int32_t hi) {
+  if (cpu_has_avx2() && out <= 1024)
+    linear_avx2(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
+  else
+    linear_reference(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
+}
+void linear_avx2_twin(const std::int16_t* W, const std::int32_t* bias, const std::int32_t* requant, int out, int in,
+                      const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy, std::int32_t lo, std::int32_t hi) {
+  if (cpu_has_avx2())
+    linear_w16_avx2(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
+  else
+    linear_reference(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
+}
+#endif
 
 const char* linear_variant() {
 #if DC_Q_LINEAR_M7
@@ -257,7 +700,7 @@ const char* linear_variant() {
 #elif DC_Q_LINEAR_NEON
   return "neon";
 #elif DC_Q_LINEAR_SSE2
-  return cpu_has_avx2() ? "avx2" : "sse2";
+  return cpu_has_vnni() ? "avx512-vnni" : (cpu_has_avx2() ? "avx2" : "sse2");
 #else
   return "reference";
 #endif
@@ -275,13 +718,34 @@ void linear(const std::int8_t* W, const std::int32_t* bias, const std::int32_t* 
   linear_neon(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
   return;
 #elif DC_Q_LINEAR_SSE2
-  if (cpu_has_avx2())
+  if (cpu_has_vnni() && out <= 1024)
+    linear_vnni(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
+  else if (cpu_has_avx2() && out <= 1024)
     linear_avx2(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
   else
     linear_sse2(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
   return;
 #endif
   linear_reference(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
+}
+
+void linear(const std::int16_t* W, const std::int32_t* bias, const std::int32_t* requant, int out,
+            int in, const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy, std::int32_t lo,
+            std::int32_t hi) {
+#if DC_Q_LINEAR_M7
+  linear_w16_m7(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
+#elif DC_Q_LINEAR_NEON
+  linear_w16_neon(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
+#elif DC_Q_LINEAR_SSE2
+  if (cpu_has_vnni())
+    linear_w16_avx512(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
+  else if (cpu_has_avx2())
+    linear_w16_avx2(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
+  else
+    linear_sse2(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
+#else
+  linear_reference(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
+#endif
 }
 
 }  // namespace q

@@ -30,12 +30,28 @@ void linear(const std::int8_t* W, const std::int32_t* bias, const std::int32_t* 
 void linear_reference(const std::int8_t* W, const std::int32_t* bias, const std::int32_t* requant,
                       int out, int in, const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy,
                       std::int32_t lo, std::int32_t hi);
-// The name of the twin linear() runs on this build ("reference", "sse2", "avx2", "neon",
-// "m7-smlad").
+// int16 weights (kFlagInt16Weights): the same with an exact int64 accumulator and
+// requant rows of three, (multiplier, shift, pre-shift):
+// Y[r][o] = clamp(MBQM(rounding_narrow_i64(bias[o] + sum_i W[o][i] X[r][i], pre), M, shift), lo, hi).
+void linear(const std::int16_t* W, const std::int32_t* bias, const std::int32_t* requant, int out,
+            int in, const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy, std::int32_t lo,
+            std::int32_t hi);
+void linear_reference(const std::int16_t* W, const std::int32_t* bias, const std::int32_t* requant,
+                      int out, int in, const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy,
+                      std::int32_t lo, std::int32_t hi);
+// The name of the twin linear() runs on this build ("reference", "sse2", "avx2",
+// "avx512-vnni", "neon", "m7-smlad").
 const char* linear_variant();
 #if defined(__x86_64__)
 // x86-64 runs AVX2 where the CPU has it: the SSE2 twin stays reachable for its test.
 void linear_sse2(const std::int8_t* W, const std::int32_t* bias, const std::int32_t* requant, int out, int in,
+                 const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy, std::int32_t lo, std::int32_t hi);
+// The AVX2 twin where the CPU has it (else the reference): linear() prefers AVX-512 VNNI.
+void linear_avx2_twin(const std::int8_t* W, const std::int32_t* bias, const std::int32_t* requant, int out, int in,
+                      const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy, std::int32_t lo, std::int32_t hi);
+void linear_avx2_twin(const std::int16_t* W, const std::int32_t* bias, const std::int32_t* requant, int out, int in,
+                      const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy, std::int32_t lo, std::int32_t hi);
+void linear_sse2(const std::int16_t* W, const std::int32_t* bias, const std::int32_t* requant, int out, int in,
                  const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy, std::int32_t lo, std::int32_t hi);
 #endif
 
@@ -46,16 +62,33 @@ void linear_sse2(const std::int8_t* W, const std::int32_t* bias, const std::int3
 std::int32_t silu_lut(std::int32_t t, const std::int16_t* lut, std::int32_t frac_bits = 7, std::int32_t out_max = 127);
 constexpr int kSiluLutSize = 257;
 
-// In place, per row: h (int16 domain) -> RMSNorm -> x gamma -> SiLU (int8 range).
+// In place, per row: h (int16 domain, |h| <= 32767) -> RMSNorm -> x gamma -> SiLU
+// (activation range). rms_norm_silu() may run an optimised twin (x86-64: AVX2 where the
+// CPU has it); rms_norm_silu_reference() is the plain loop it must equal bit for bit.
 void rms_norm_silu(std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
                    const NormParams& p, const std::int16_t* lut);
+void rms_norm_silu_reference(std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
+                             const NormParams& p, const std::int16_t* lut);
 
-// Per row: LayerNorm of X (int16 domain) -> x gamma + beta -> Y, int8 [-127, 127] or
-// int16 [-32767, 32767] (the latent's type).
+// Per row: LayerNorm of X (int16 domain, |x| <= 32767) -> x gamma + beta -> Y, int8
+// [-127, 127] or int16 [-32767, 32767] (the latent's type). Twins as rms_norm_silu().
 void layer_norm(const std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
                 const std::int32_t* beta, const NormParams& p, std::int8_t* Y, int ldy);
 void layer_norm(const std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
                 const std::int32_t* beta, const NormParams& p, std::int16_t* Y, int ldy);
+void layer_norm_reference(const std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
+                          const std::int32_t* beta, const NormParams& p, std::int8_t* Y, int ldy);
+void layer_norm_reference(const std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
+                          const std::int32_t* beta, const NormParams& p, std::int16_t* Y, int ldy);
+// The name of the norms' twin on this build ("reference", "avx2").
+const char* norm_variant();
+
+// The predictor's residual: y[i] = clamp(y[i] + MBQM(z[i], m, shift), -32767, 32767) for
+// i < dim (z from the latent step to the LayerNorm's input step). Twins as the norms.
+void add_requantized(std::int16_t* y, const std::int8_t* z, int dim, std::int32_t m, std::int32_t shift);
+void add_requantized(std::int16_t* y, const std::int16_t* z, int dim, std::int32_t m, std::int32_t shift);
+void add_requantized_reference(std::int16_t* y, const std::int8_t* z, int dim, std::int32_t m, std::int32_t shift);
+void add_requantized_reference(std::int16_t* y, const std::int16_t* z, int dim, std::int32_t m, std::int32_t shift);
 
 // Exact squared Euclidean distance and dot product of two int8 vectors (dim <= 65536),
 // and of two int16 vectors in int64 (dim <= 2^32).
