@@ -297,6 +297,7 @@ int main(int argc, char** argv) {
     out["rejected_batches"] = r.rejected_batches;
     out["mean_steps"] = r.mean_steps;
     out["failures"] = r.failures;
+    if (!r.failure_details.empty()) out["failure_details"] = r.failure_details;
     if (ev_json) {
       std::cout << out.dump() << std::endl;
     } else {
@@ -305,6 +306,7 @@ int main(int argc, char** argv) {
                   r.episodes, static_cast<double>(r.successes) / r.episodes, r.ci.low, r.ci.high,
                   r.nearest_dream_distance, r.switch_rate);
       for (const auto& f : r.failures) std::printf("  failed: %s x %d\n", f.first.c_str(), f.second);
+      for (const auto& f : r.failure_details) std::printf("    %s x %d\n", f.first.c_str(), f.second);
     }
   });
 

@@ -5,6 +5,8 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <set>
+#include <string>
 
 namespace dc {
 namespace sim {
@@ -278,6 +280,7 @@ void PandaArm::reset(mjData* d, const PandaJoints& q, double gripper_width) {
   hold_ = q;
   state_ = PandaState();
   reflex_state_ = PandaState();
+  reflex_contacts_.clear();
   mj_forward(m_, d);
   capture_measured(d);
   state_.q_d = q;
@@ -406,7 +409,30 @@ ReflexSet PandaArm::check_measured() const {
   return fired;
 }
 
-void PandaArm::latch(ReflexSet fired) {
+namespace {
+
+// A body's name for the contact record; geoms of the world body by their own name.
+std::string contact_side(const mjModel* m, int geom) {
+  const int body = m->geom_bodyid[geom];
+  const char* name = body == 0 ? mj_id2name(m, mjOBJ_GEOM, geom) : mj_id2name(m, mjOBJ_BODY, body);
+  return name ? name : (body == 0 ? "world" : "body" + std::to_string(body));
+}
+
+std::string contact_pairs(const mjModel* m, const mjData* d) {
+  std::set<std::string> pairs;
+  for (int i = 0; i < d->ncon; ++i) {
+    std::string a = contact_side(m, d->contact[i].geom1), b = contact_side(m, d->contact[i].geom2);
+    if (b < a) std::swap(a, b);
+    pairs.insert(a + "/" + b);
+  }
+  std::string out;
+  for (const std::string& p : pairs) out += (out.empty() ? "" : ", ") + p;
+  return out;
+}
+
+}  // namespace
+
+void PandaArm::latch(ReflexSet fired, const mjData* d) {
   state_.reflex = fired;
   state_.braking = true;
   state_.brakes_engaged = false;
@@ -414,6 +440,7 @@ void PandaArm::latch(ReflexSet fired) {
     if (fired.bits() & (1u << i)) ++reflex_counts_[static_cast<std::size_t>(i)];
   }
   reflex_state_ = state_;
+  reflex_contacts_ = contact_pairs(m_, d);
   // Stop where the arm is (a little inside the range: the hold must not press the arm
   // against an end stop).
   for (int i = 0; i < kPandaJoints; ++i) hold_[i] = hold_pose(i, state_.q[i]);
@@ -452,7 +479,7 @@ void PandaArm::control(mjData* d) {
     }
     const ReflexSet measured = check_measured();
     fired = ReflexSet((fired.bits() | measured.bits()) & config_.enabled_reflexes.bits());
-    if (fired.any()) latch(fired);
+    if (fired.any()) latch(fired, d);
   }
 
   if (in_reflex()) {

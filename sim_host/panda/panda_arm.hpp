@@ -248,6 +248,10 @@ class PandaArm {
   // The state of the tick in which the latched reflex fired (before the stop took over
   // q_d and tau_d); generator() still holds the command that was refused.
   const PandaState& reflex_state() const { return reflex_state_; }
+  // What was in contact when the last reflex latched: the touching body pairs, sorted,
+  // "a/b" each (a world geom by its own name, e.g. "can/table"), joined by ", "; empty
+  // when nothing touched (a limit or a commanded-motion reflex).
+  const std::string& reflex_contacts() const { return reflex_contacts_; }
   const double* q() const { return state_.q.data(); }
   const double* dq() const { return state_.dq.data(); }
   const std::array<double, 3>& ee_position() const { return state_.ee_pos; }
@@ -268,7 +272,7 @@ class PandaArm {
   void update_external_torque(mjData* d);
   ReflexSet check_command();
   ReflexSet check_measured() const;
-  void latch(ReflexSet fired);
+  void latch(ReflexSet fired, const mjData* d);
 
   const mjModel* m_ = nullptr;
   PandaArmConfig config_;
@@ -285,6 +289,7 @@ class PandaArm {
   JointMotionGenerator generator_;
   PandaState state_;
   PandaState reflex_state_;
+  std::string reflex_contacts_;
   double gripper_cmd_ = 0.08;
 
   // command history for the finite-difference checks

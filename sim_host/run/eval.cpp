@@ -33,6 +33,7 @@ double us_since(Clock::time_point t0) { return std::chrono::duration<double, std
 struct Totals {
   int successes = 0, steps = 0;
   std::map<std::string, int> failures;
+  std::map<std::string, int> failure_details;  // "failure: detail", when the task gives one
   double coverage_sum = 0.0;
   long coverage_ticks = 0, switches = 0, late = 0, holds = 0, ticks = 0, predictor_steps = 0, cycles = 0, rejected = 0;
   double encode_us = 0.0, end_us = 0.0, policy_ms = 0.0;
@@ -40,6 +41,7 @@ struct Totals {
     successes += o.successes;
     steps += o.steps;
     for (const auto& f : o.failures) failures[f.first] += f.second;
+    for (const auto& f : o.failure_details) failure_details[f.first] += f.second;
     coverage_sum += o.coverage_sum;
     coverage_ticks += o.coverage_ticks;
     switches += o.switches;
@@ -175,6 +177,7 @@ bool run_all(const std::string& task_name, const EvalConfig& cfg, const ModelVie
         ++successes;
       } else {
         ++source.totals_.failures[s.failed ? s.failure : "timeout"];
+        if (s.failed && !s.detail.empty()) ++source.totals_.failure_details[s.failure + ": " + s.detail];
       }
       const int d = ++done;
       if (progress) progress->update(d, "success " + std::to_string(successes.load()));
@@ -279,6 +282,7 @@ bool run_eval(const std::string& task_name, const EvalConfig& cfg, EvalResult* r
   r.ci = wilson95(totals.successes, cfg.episodes);
   r.mean_steps = static_cast<double>(totals.steps) / cfg.episodes;
   r.failures = totals.failures;
+  r.failure_details = totals.failure_details;
   const double ticks = static_cast<double>(std::max<long>(1, totals.ticks));
   r.nearest_dream_distance = totals.coverage_ticks ? totals.coverage_sum / static_cast<double>(totals.coverage_ticks) : 0.0;
   r.switch_rate = totals.coverage_ticks ? static_cast<double>(totals.switches) / static_cast<double>(totals.coverage_ticks) : 0.0;

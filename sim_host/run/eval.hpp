@@ -42,6 +42,9 @@ struct EvalResult {
   Interval ci;
   double mean_steps = 0.0;
   std::map<std::string, int> failures;
+  // Failures with what they involved, "failure: detail" (the Panda: the body pairs in
+  // contact at a reflex, e.g. "joint_reflex: can/left_finger, can/right_finger, can/table").
+  std::map<std::string, int> failure_details;
   double nearest_dream_distance = 0.0;  // mean over matched ticks of min_n ||z - P[n][k]||
   double switch_rate = 0.0;             // candidate changes within a pool per matched tick
   double late_rate = 0.0;               // ticks without this cycle's batch after phase d

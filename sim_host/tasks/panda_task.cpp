@@ -133,6 +133,7 @@ TaskStatus PandaTask::status() const {
         break;
       }
     }
+    s.detail = arm_.reflex_contacts();
     return s;
   }
   return evaluate();

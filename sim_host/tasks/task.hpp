@@ -38,6 +38,7 @@ struct TaskStatus {
   bool success = false;
   bool failed = false;       // unrecoverable: a reflex, an object out of reach
   std::string failure;       // the named reason
+  std::string detail;        // what the failure involved, if the task knows (Panda: the contacts at a reflex)
 };
 
 class SimTask {

@@ -601,6 +601,7 @@ TEST_CASE("reflex: a shove on the hand -> joint_reflex (collision threshold)") {
           << arm.reflex_state().tau_ext[5]);
   REQUIRE(k >= 0);
   CHECK(arm.reflex() == ReflexSet(static_cast<std::uint32_t>(Reflex::kJointReflex)));
+  CHECK(arm.reflex_contacts().empty());  // a push, nothing touched
   check_stops(arm, sim.d);
 }
 
@@ -620,7 +621,13 @@ TEST_CASE("reflex: driving the hand into the floor -> joint_reflex, and the arm 
   REQUIRE(k > 0);
   CHECK(arm.reflex().has(Reflex::kJointReflex));
   CHECK(sim.d->ncon > 0);
+  // The record names what touched, each pair sorted: the fingers on the floor geom.
+  MESSAGE("contacts at the reflex: " << arm.reflex_contacts());
+  CHECK(arm.reflex_contacts().find("floor/") != std::string::npos);
+  CHECK(arm.reflex_contacts().find("finger") != std::string::npos);
   check_stops(arm, sim.d);
+  arm.reset(sim.d, kReady);
+  CHECK(arm.reflex_contacts().empty());
 }
 
 TEST_CASE("reflex: pressing joint 6 past its lower limit -> joint_position_limits_violation (measured)") {
