@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Float vs int8 world model (issue 5), figures only (never fails on speed):
 #  1. Google Benchmark, host: encode, predict and match of the shipped SO-101 LeWM at
-#     N = 1, 5, 10, 20, 30, float core vs int8 core, in one run;
+#     N = 1, 5, 10, 20, 30, float core vs int8 core, in one run, with the MAC rate of each
+#     predict row and this core's measured MAC peak (peak_vpdpbusd: int8, peak_vpdpwssd:
+#     16-bit pairs);
 #  2. callgrind: instructions per int8 SO-101 tick (N = 10, chunk 30, d = 1) on this host,
 #     and the MACs per tick;
 #  3. libtorch on the same model (when the host build has libtorch);

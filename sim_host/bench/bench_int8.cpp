@@ -6,7 +6,7 @@
 //   match         the nearest of N dreams (float L2 / exact int32 L2)
 //
 // at N = 1, 5, 10, 20, 30 in one run (int8 and the shipped 16/16/16-bit variant), plus
-// the MACs of each. `--tick-callgrind` (`--tick-callgrind-wide`: 16/16/16 bits) instead
+// the MAC rate of each predict row against this core's measured MAC peak (peak_* rows). `--tick-callgrind` (`--tick-callgrind-wide`: 16/16/16 bits) instead
 // runs 300 SO-101 ticks (N = 10, chunk 30, d = 1) through the int8 execution cycle, with
 // the tick in `int8_control_tick` for valgrind --toggle-collect (scripts/bench_int8.sh).
 #include <benchmark/benchmark.h>
@@ -90,6 +90,19 @@ Setup& setup() {
   return *s;
 }
 
+// Multiply-accumulates of one predictor evaluation: the rows x cols of its Linear layers
+// (action MLP and predictor), from the float file's shapes.
+long predictor_macs() {
+  const dc::ModelView& v = setup().float_file.view;
+  long macs = 0;
+  for (dc::TensorId id : {dc::TensorId::kActW0, dc::TensorId::kActW1, dc::TensorId::kPredW0, dc::TensorId::kPredW1,
+                          dc::TensorId::kPredW2}) {
+    const dc::TensorSpec* t = v.spec(id);
+    if (t != nullptr) macs += static_cast<long>(t->rows) * t->cols;
+  }
+  return macs;
+}
+
 template <class Model, class Pool>
 void run_predict(benchmark::State& state, Model& m, Pool& pool) {
   const int n = static_cast<int>(state.range(0));
@@ -98,6 +111,8 @@ void run_predict(benchmark::State& state, Model& m, Pool& pool) {
               Caps::kMaxLatent);
     benchmark::DoNotOptimize(pool.latents);
   }
+  // MAC/s: compare with the peak_* rows (this machine's measured MAC peak, one core).
+  state.counters["MAC/s"] = benchmark::Counter(static_cast<double>(predictor_macs()) * n, benchmark::Counter::kIsIterationInvariantRate);
 }
 
 void encode_float(benchmark::State& state) {
@@ -141,6 +156,71 @@ void match_int8(benchmark::State& state) {
     benchmark::DoNotOptimize(dc::match_latent(s.qpool.phase(0), s.qpool.phase(0), Caps::kMaxLatent, static_cast<int>(state.range(0)),
                                               s.qm.latent_dim(), dc::Selection::kNearestL2, rng));
 }
+
+// The machine's multiply-accumulate peak on one core, measured: 16 independent chains of
+// VNNI dot-product instructions (no loads), as many MACs per instruction as the form does:
+//   peak_vpdpbusd  u8 x s8, 4 per 32-bit lane: the int8 peak (64 MACs per 512-bit instruction)
+//   peak_vpdpwssd  s16 x s16, 2 per lane: the 16-bit-activation form the int8 core's twin uses
+// AVX-512 VNNI when the CPU has it, else AVX2's VPMADDWD + VPADDD (16 MACs per instruction
+// pair) for both rows; the label says which.
+#if defined(__x86_64__) && defined(__GNUC__)
+#include <immintrin.h>
+__attribute__((target("avx512f,avx512vnni"))) long peak_loop_vnni512(long iters, bool bytes) {
+  __m512i acc[16];
+  for (int k = 0; k < 16; ++k) acc[k] = _mm512_set1_epi32(k);
+  const __m512i a = _mm512_set1_epi32(0x01010101), b = _mm512_set1_epi32(0x01ff01ff);
+  for (long i = 0; i < iters; ++i) {
+    for (int k = 0; k < 16; ++k) {
+      acc[k] = bytes ? _mm512_dpbusd_epi32(acc[k], a, b) : _mm512_dpwssd_epi32(acc[k], a, b);
+      __asm__ volatile("" : "+v"(acc[k]));
+    }
+  }
+  alignas(64) std::int32_t lanes[16 * 16];
+  for (int k = 0; k < 16; ++k) _mm512_store_si512(lanes + 16 * k, acc[k]);
+  long sum = 0;
+  for (std::int32_t v : lanes) sum += v;
+  return sum;
+}
+__attribute__((target("avx2"))) long peak_loop_avx2(long iters) {
+  __m256i acc[8];
+  for (int k = 0; k < 8; ++k) acc[k] = _mm256_set1_epi32(k);
+  const __m256i a = _mm256_set1_epi32(0x00010001), b = _mm256_set1_epi32(0x00ff00ff);
+  for (long i = 0; i < iters; ++i) {
+    for (int k = 0; k < 8; ++k) {
+      acc[k] = _mm256_add_epi32(acc[k], _mm256_madd_epi16(a, b));
+      __asm__ volatile("" : "+x"(acc[k]));
+    }
+  }
+  alignas(32) std::int32_t lanes[8 * 8];
+  for (int k = 0; k < 8; ++k) _mm256_store_si256(reinterpret_cast<__m256i*>(lanes + 8 * k), acc[k]);
+  long sum = 0;
+  for (std::int32_t v : lanes) sum += v;
+  return sum;
+}
+void run_peak(benchmark::State& state, bool bytes) {
+  constexpr long kIters = 4096;
+  const bool vnni = __builtin_cpu_supports("avx512vnni") && __builtin_cpu_supports("avx512f");
+  double macs_per_iter = 0.0;
+  for (auto _ : state) {
+    if (vnni) {
+      benchmark::DoNotOptimize(peak_loop_vnni512(kIters, bytes));
+      macs_per_iter = 16.0 * (bytes ? 64 : 32) * kIters;
+    } else if (__builtin_cpu_supports("avx2")) {
+      benchmark::DoNotOptimize(peak_loop_avx2(kIters));
+      macs_per_iter = 8.0 * 16 * kIters;
+    } else {
+      state.SkipWithError("no AVX2");
+      return;
+    }
+  }
+  state.SetLabel(vnni ? (bytes ? "AVX-512 VPDPBUSD" : "AVX-512 VPDPWSSD") : "AVX2 VPMADDWD+VPADDD");
+  state.counters["MAC/s"] = benchmark::Counter(macs_per_iter, benchmark::Counter::kIsIterationInvariantRate);
+}
+void peak_vpdpbusd(benchmark::State& state) { run_peak(state, true); }
+void peak_vpdpwssd(benchmark::State& state) { run_peak(state, false); }
+BENCHMARK(peak_vpdpbusd)->Unit(benchmark::kMicrosecond);
+BENCHMARK(peak_vpdpwssd)->Unit(benchmark::kMicrosecond);
+#endif
 
 #define DC_SWEEP ->Arg(1)->Arg(5)->Arg(10)->Arg(20)->Arg(30)->Unit(benchmark::kMicrosecond)
 BENCHMARK(encode_float)->Unit(benchmark::kMicrosecond);
