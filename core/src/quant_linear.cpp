@@ -33,6 +33,21 @@ inline std::int16_t requantize_wide(std::int64_t acc, const std::int32_t* rq, st
       clamp_i32(multiply_by_quantized_multiplier(rounding_narrow_i64(acc, rq[2]), rq[0], rq[1]), lo, hi));
 }
 
+// The scalar part the int16-weight twins share: sum_{from <= i < to} w[i] x[i] in int64.
+inline std::int64_t dot_wide(const std::int16_t* w, const std::int16_t* x, int from, int to) {
+  std::int64_t a = 0;
+  for (int i = from; i < to; ++i) a += static_cast<std::int32_t>(w[i]) * x[i];
+  return a;
+}
+
+// Outputs [from, out) of one input row, scalar (the twins' leftover odd output).
+inline void linear_wide_rows(const std::int16_t* W, const std::int32_t* bias, const std::int32_t* requant, int from,
+                             int out, int in, const std::int16_t* x, std::int16_t* y, std::int32_t lo, std::int32_t hi) {
+  for (int o = from; o < out; ++o) {
+    y[o] = requantize_wide(bias[o] + dot_wide(W + static_cast<long>(o) * in, x, 0, in), requant + 3 * o, lo, hi);
+  }
+}
+
 #if DC_Q_LINEAR_M7
 // One input row, re-ordered per group of four as (x0, x2, x1, x3): SXTB16 of a weight
 // word gives (w0, w2), of the word rotated by 8 (w1, w3), so each pairs with one word
@@ -169,10 +184,8 @@ void linear_w16_m7(const std::int16_t* W, const std::int32_t* bias, const std::i
         a0 = __smlald(static_cast<std::int32_t>(load_u32(w0 + 2 * g)), xv, a0);
         a1 = __smlald(static_cast<std::int32_t>(load_u32(w1 + 2 * g)), xv, a1);
       }
-      for (int i = tail; i < in; ++i) {
-        a0 += static_cast<std::int32_t>(w0[i]) * x[i];
-        a1 += static_cast<std::int32_t>(w1[i]) * x[i];
-      }
+      a0 += dot_wide(w0, x, tail, in);
+      a1 += dot_wide(w1, x, tail, in);
       y[o] = requantize_wide(a0, requant + 3 * o, lo, hi);
       y[o + 1] = requantize_wide(a1, requant + 3 * o + 3, lo, hi);
     }
@@ -231,7 +244,7 @@ void linear_w16_neon(const std::int16_t* W, const std::int32_t* bias, const std:
         acc = vpadalq_s32(acc, vmull_high_s16(wv, xv));
       }
       std::int64_t a = bias[o] + vaddvq_s64(acc);
-      for (int i = tail; i < in; ++i) a += static_cast<std::int32_t>(w[i]) * x[i];
+      a += dot_wide(w, x, tail, in);
       y[o] = requantize_wide(a, requant + 3 * o, lo, hi);
     }
   }
@@ -275,19 +288,12 @@ void linear_sse2(const std::int16_t* W, const std::int32_t* bias, const std::int
         l1 = _mm_add_epi32(l1, _mm_and_si128(p1, low16));
       }
       std::int64_t a0 = bias[o] + hsum_wide_sse2(h0, l0), a1 = bias[o + 1] + hsum_wide_sse2(h1, l1);
-      for (int i = tail; i < in; ++i) {
-        a0 += static_cast<std::int32_t>(w0[i]) * x[i];
-        a1 += static_cast<std::int32_t>(w1[i]) * x[i];
-      }
+      a0 += dot_wide(w0, x, tail, in);
+      a1 += dot_wide(w1, x, tail, in);
       y[o] = requantize_wide(a0, requant + 3 * o, lo, hi);
       y[o + 1] = requantize_wide(a1, requant + 3 * o + 3, lo, hi);
     }
-    for (; o < out; ++o) {
-      const std::int16_t* w = W + static_cast<long>(o) * in;
-      std::int64_t a = bias[o];
-      for (int i = 0; i < in; ++i) a += static_cast<std::int32_t>(w[i]) * x[i];
-      y[o] = requantize_wide(a, requant + 3 * o, lo, hi);
-    }
+    linear_wide_rows(W, bias, requant, o, out, in, x, y, lo, hi);
   }
 }
 
@@ -328,19 +334,12 @@ __attribute__((target("avx2"))) void linear_w16_avx2(const std::int16_t* W, cons
         l1 = _mm256_add_epi32(l1, _mm256_and_si256(p1, low16));
       }
       std::int64_t a0 = bias[o] + hsum_wide_avx2(h0, l0), a1 = bias[o + 1] + hsum_wide_avx2(h1, l1);
-      for (int i = tail; i < in; ++i) {
-        a0 += static_cast<std::int32_t>(w0[i]) * x[i];
-        a1 += static_cast<std::int32_t>(w1[i]) * x[i];
-      }
+      a0 += dot_wide(w0, x, tail, in);
+      a1 += dot_wide(w1, x, tail, in);
       y[o] = requantize_wide(a0, requant + 3 * o, lo, hi);
       y[o + 1] = requantize_wide(a1, requant + 3 * o + 3, lo, hi);
     }
-    for (; o < out; ++o) {
-      const std::int16_t* w = W + static_cast<long>(o) * in;
-      std::int64_t a = bias[o];
-      for (int i = 0; i < in; ++i) a += static_cast<std::int32_t>(w[i]) * x[i];
-      y[o] = requantize_wide(a, requant + 3 * o, lo, hi);
-    }
+    linear_wide_rows(W, bias, requant, o, out, in, x, y, lo, hi);
   }
 }
 }  // namespace
