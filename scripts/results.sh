@@ -42,10 +42,19 @@ for task in "${tasks[@]}"; do
   mv "$md.tmp" "$md"
   echo "results: $task took $(( $(date +%s) - start )) s"
 done
-# All tasks' tables so far (a run per task adds to the others').
-summary=$out/results.md
-: > "$summary"
+# All tasks' tables so far (a run per task adds to the others'), and one summary table:
+# success per setting and the claims (DC 20 beats naive / beats RS 20 / non-decreasing in
+# N / nearest-dream distance falls).
+all=$out/results.md
+summary=$out/summary.md
+: > "$all"
+{
+  echo "| task | naive | RS 5 | RS 10 | RS 20 | DC 5 | DC 10 | DC 20 | DC 20, EB-JEPA | DC 20, RSSM | claims |"
+  echo "|---|---|---|---|---|---|---|---|---|---|---|"
+} > "$summary"
 for task in so101_usb_insert so101_catch_rolling so101_pick_insert panda_insert_perturbed; do
-  [ -f "$out/$task.md" ] && { cat "$out/$task.md"; echo; } >> "$summary"
+  [ -f "$out/$task.md" ] || continue
+  { cat "$out/$task.md"; echo; } >> "$all"
+  awk -v task="$task" -f scripts/results_summary.awk "$out/$task.md" >> "$summary"
 done
-echo "tables: $summary"
+echo "tables: $all, summary: $summary"

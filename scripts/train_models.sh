@@ -22,14 +22,17 @@ mkdir -p "$out" "$work"
 # the demonstrations hold recoveries (paper Fig. 4); failed episodes are dropped by the
 # policy trainer.
 "$bin" collect --task "$task" --episodes 150 --sigma-e 0.2 --backlash-deg 1 --seed 7 --out "$work/demos.bin"
-# The policy: 512 wide for the two tasks where that measured better than 384
-# (docs/learning.md), 384 for the others (512 did not help them), within the 20 MB budget
-# of models/.
+# The policy: 512 wide on the SO-101 tasks, where that measured better than 384; 40,000
+# steps for the USB plug and the Panda, whose flow losses were still falling at 15,000 and
+# whose naive success rose with the longer run (docs/learning.md); the Panda 384 wide (512
+# did not help it at 15,000 steps), within the 20 MB budget of models/.
+hidden=512
+steps=15000
 case $task in
-  so101_pick_insert | so101_catch_rolling) hidden=512 ;;
-  *) hidden=384 ;;
+  so101_usb_insert) steps=40000 ;;
+  panda_insert_perturbed) hidden=384 steps=40000 ;;
 esac
-"$bin" train policy --demos "$work/demos.bin" --out "$out/policy.dcm" --steps 15000 --hidden "$hidden" --seed 1 \
+"$bin" train policy --demos "$work/demos.bin" --out "$out/policy.dcm" --steps "$steps" --hidden "$hidden" --seed 1 \
   --csv "$out/policy.loss.csv" --png "$work/policy.loss.png"
 # LeWM, the default world model: the 8-step rollout loss (docs/world-models.md: its dreams
 # stay closer to the real encodings, and DREAM-Chunk gains from N = 5 to 20 with it). The
