@@ -22,15 +22,15 @@ mkdir -p "$out" "$work"
 # the demonstrations hold recoveries (paper Fig. 4); failed episodes are dropped by the
 # policy trainer.
 "$bin" collect --task "$task" --episodes 150 --sigma-e 0.2 --backlash-deg 1 --seed 7 --out "$work/demos.bin"
-# The policy: 512 wide on the SO-101 tasks, where that measured better than 384; 40,000
-# steps for the USB plug and the Panda, whose flow losses were still falling at 15,000 and
-# whose naive success rose with the longer run (docs/learning.md); the Panda 384 wide (512
-# did not help it at 15,000 steps), within the 20 MB budget of models/.
+# The policy: 512 wide on the SO-101 tasks, where that measured better than 384; longer
+# runs for the USB plug (40,000 steps) and the Panda (80,000), whose flow losses were still
+# falling at 15,000 and whose success rose with each longer run (docs/learning.md); the
+# Panda 384 wide (512 did not help it at 15,000 steps), within the 20 MB budget of models/.
 hidden=512
 steps=15000
 case $task in
   so101_usb_insert) steps=40000 ;;
-  panda_insert_perturbed) hidden=384 steps=40000 ;;
+  panda_insert_perturbed) hidden=384 steps=80000 ;;
 esac
 "$bin" train policy --demos "$work/demos.bin" --out "$out/policy.dcm" --steps "$steps" --hidden "$hidden" --seed 1 \
   --csv "$out/policy.loss.csv" --png "$work/policy.loss.png"
