@@ -113,11 +113,36 @@ TEST_CASE("fixed point: integer sqrt and reciprocal sqrt") {
   CHECK(q::reciprocal_sqrt(1).shift == 1);  // 1/sqrt(1) = (2^30 / 2^31) 2^1
 }
 
+// Runs one shape through the build's twin, the reference and (x86-64) the SSE2 and AVX2
+// twins; every twin must equal the reference, and want(r, o) is the double-precision value
+// the reference must be within `tolerance` of (W: int8 or int16 weights).
+template <class W, class Want>
+void check_linear_twins(const W* w, const std::int32_t* b, const std::int32_t* rq, int out, int in, const std::int16_t* x,
+                        int n, double tolerance, Want&& want) {
+  static std::int16_t y[7 * 96], y_ref[7 * 96];
+  q::linear(w, b, rq, out, in, x, 96, n, y, 96, -32767, 32767);
+  q::linear_reference(w, b, rq, out, in, x, 96, n, y_ref, 96, -32767, 32767);
+#if defined(__x86_64__)
+  static std::int16_t y_sse2[7 * 96], y_avx2[7 * 96];
+  q::linear_sse2(w, b, rq, out, in, x, 96, n, y_sse2, 96, -32767, 32767);
+  q::linear_avx2_twin(w, b, rq, out, in, x, 96, n, y_avx2, 96, -32767, 32767);
+#endif
+  for (int r = 0; r < n; ++r)
+    for (int o = 0; o < out; ++o) {
+      REQUIRE(y[r * 96 + o] == y_ref[r * 96 + o]);
+#if defined(__x86_64__)
+      REQUIRE(y_sse2[r * 96 + o] == y_ref[r * 96 + o]);
+      REQUIRE(y_avx2[r * 96 + o] == y_ref[r * 96 + o]);
+#endif
+      REQUIRE(std::fabs(y_ref[r * 96 + o] - want(r, o)) <= tolerance);
+    }
+}
+
 TEST_CASE("int8 linear: the build's twin equals the reference; the reference is within a step of double") {
   std::printf("int8 linear twin on this build: %s\n", q::linear_variant());
   Pcg32 rng(4);
   static std::int8_t w[96 * 80];
-  static std::int16_t x[7 * 96], y[7 * 96], y_ref[7 * 96];
+  static std::int16_t x[7 * 96];
   static std::int32_t b[96], rq[2 * 96];
   const int shapes[][3] = {{1, 1, 1}, {5, 3, 2}, {33, 17, 7}, {96, 80, 7}, {64, 64, 3}, {16, 13, 1}, {40, 6, 5}};
   for (const auto& s : shapes) {
@@ -132,26 +157,12 @@ TEST_CASE("int8 linear: the build's twin equals the reference; the reference is 
         // t == 3: positive shifts too (the saturating left shift of the requantization).
         rq[2 * o + 1] = random_i32(rng, wide ? -18 : -10, t == 3 ? 6 : 0);
       }
-      q::linear(w, b, rq, out, in, x, 96, n, y, 96, -32767, 32767);
-      q::linear_reference(w, b, rq, out, in, x, 96, n, y_ref, 96, -32767, 32767);
-#if defined(__x86_64__)
-      static std::int16_t y_sse2[7 * 96], y_avx2[7 * 96];
-      q::linear_sse2(w, b, rq, out, in, x, 96, n, y_sse2, 96, -32767, 32767);
-      q::linear_avx2_twin(w, b, rq, out, in, x, 96, n, y_avx2, 96, -32767, 32767);
-#endif
-      for (int r = 0; r < n; ++r)
-        for (int o = 0; o < out; ++o) {
-          REQUIRE(y[r * 96 + o] == y_ref[r * 96 + o]);
-#if defined(__x86_64__)
-          REQUIRE(y_sse2[r * 96 + o] == y_ref[r * 96 + o]);
-          REQUIRE(y_avx2[r * 96 + o] == y_ref[r * 96 + o]);
-#endif
-          double acc = b[o];
-          for (int i = 0; i < in; ++i) acc += static_cast<double>(w[o * in + i]) * x[r * 96 + i];
-          double want = acc * (rq[2 * o] / 2147483648.0) * std::ldexp(1.0, rq[2 * o + 1]);
-          want = want > 32767 ? 32767 : (want < -32767 ? -32767 : want);
-          REQUIRE(std::fabs(y_ref[r * 96 + o] - want) <= 1.0);
-        }
+      check_linear_twins(w, b, rq, out, in, x, n, 1.0, [&](int r, int o) {
+        double acc = b[o];
+        for (int i = 0; i < in; ++i) acc += static_cast<double>(w[o * in + i]) * x[r * 96 + i];
+        const double want = acc * (rq[2 * o] / 2147483648.0) * std::ldexp(1.0, rq[2 * o + 1]);
+        return want > 32767 ? 32767 : (want < -32767 ? -32767 : want);
+      });
     }
   }
 }
@@ -159,7 +170,7 @@ TEST_CASE("int8 linear: the build's twin equals the reference; the reference is 
 TEST_CASE("int16-weight linear: the build's twin equals the reference; the reference is within a step of double") {
   Pcg32 rng(5);
   alignas(16) static std::int16_t w[96 * 80];  // aligned: the Cortex-M7 twin's LDRD path
-  alignas(16) static std::int16_t x[7 * 96], y[7 * 96], y_ref[7 * 96];
+  alignas(16) static std::int16_t x[7 * 96];
   static std::int32_t b[96], rq[3 * 96];
   const int shapes[][3] = {{1, 1, 1}, {5, 3, 2}, {33, 17, 7}, {96, 80, 7}, {64, 64, 3}, {16, 13, 1}, {40, 6, 5}};
   for (const auto& s : shapes) {
@@ -176,28 +187,14 @@ TEST_CASE("int16-weight linear: the build's twin equals the reference; the refer
         rq[3 * o + 1] = random_i32(rng, -12, 0);
         rq[3 * o + 2] = random_i32(rng, t == 0 ? 0 : 8, 16);
       }
-      q::linear(w, b, rq, out, in, x, 96, n, y, 96, -32767, 32767);
-      q::linear_reference(w, b, rq, out, in, x, 96, n, y_ref, 96, -32767, 32767);
-#if defined(__x86_64__)
-      static std::int16_t y_sse2[7 * 96], y_avx2[7 * 96];
-      q::linear_sse2(w, b, rq, out, in, x, 96, n, y_sse2, 96, -32767, 32767);
-      q::linear_avx2_twin(w, b, rq, out, in, x, 96, n, y_avx2, 96, -32767, 32767);
-#endif
-      for (int r = 0; r < n; ++r)
-        for (int o = 0; o < out; ++o) {
-          REQUIRE(y[r * 96 + o] == y_ref[r * 96 + o]);
-#if defined(__x86_64__)
-          REQUIRE(y_sse2[r * 96 + o] == y_ref[r * 96 + o]);
-          REQUIRE(y_avx2[r * 96 + o] == y_ref[r * 96 + o]);
-#endif
-          double acc = b[o];
-          for (int i = 0; i < in; ++i) acc += static_cast<double>(w[o * in + i]) * x[r * 96 + i];
-          acc = std::ldexp(acc, -rq[3 * o + 2]);
-          acc = acc > 2147483647.0 ? 2147483647.0 : (acc < -2147483648.0 ? -2147483648.0 : acc);
-          double want = acc * (rq[3 * o] / 2147483648.0) * std::ldexp(1.0, rq[3 * o + 1]);
-          want = want > 32767 ? 32767 : (want < -32767 ? -32767 : want);
-          REQUIRE(std::fabs(y_ref[r * 96 + o] - want) <= 1.5);
-        }
+      check_linear_twins(w, b, rq, out, in, x, n, 1.5, [&](int r, int o) {
+        double acc = b[o];
+        for (int i = 0; i < in; ++i) acc += static_cast<double>(w[o * in + i]) * x[r * 96 + i];
+        acc = std::ldexp(acc, -rq[3 * o + 2]);
+        acc = acc > 2147483647.0 ? 2147483647.0 : (acc < -2147483648.0 ? -2147483648.0 : acc);
+        const double want = acc * (rq[3 * o] / 2147483648.0) * std::ldexp(1.0, rq[3 * o + 1]);
+        return want > 32767 ? 32767 : (want < -32767 ? -32767 : want);
+      });
     }
   }
 }
