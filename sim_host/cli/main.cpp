@@ -8,9 +8,12 @@
 #include <atomic>
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <ctime>
 #include <iostream>
 #include <map>
+#include <mutex>
+#include <string>
 #include <thread>
 
 #include <CLI/CLI.hpp>
@@ -59,6 +62,24 @@ std::vector<EpisodeResult> run_all(const std::string& task_name, const EpisodeCo
   return results;
 }
 
+// MuJoCo's warnings: each distinct message printed once to stderr, counted, and the
+// counts summarised at exit (a catch evaluation hits a non-convex line search dozens of
+// times; one line each buried the progress lines).
+std::mutex g_mujoco_warnings_mutex;
+std::map<std::string, long> g_mujoco_warnings;
+
+void mujoco_warning(const char* message) {
+  std::lock_guard<std::mutex> lock(g_mujoco_warnings_mutex);
+  if (g_mujoco_warnings[message]++ == 0) std::fprintf(stderr, "MuJoCo: %s (further ones counted)\n", message);
+}
+
+void mujoco_warning_summary() {
+  std::lock_guard<std::mutex> lock(g_mujoco_warnings_mutex);
+  for (const auto& w : g_mujoco_warnings) {
+    if (w.second > 1) std::fprintf(stderr, "MuJoCo: %s: %ld times\n", w.first.c_str(), w.second);
+  }
+}
+
 bool known_task(const std::string& name) {
   const std::vector<std::string> names = task_names();
   return std::find(names.begin(), names.end(), name) != names.end();
@@ -69,7 +90,8 @@ bool known_task(const std::string& name) {
 int main(int argc, char** argv) {
   // MuJoCo's warnings (a non-convex line search now and then) go to stderr, not in front
   // of the JSON on stdout, and not into MUJOCO_LOG.TXT in the working directory.
-  mju_user_warning = [](const char* message) { std::fprintf(stderr, "MuJoCo: %s\n", message); };
+  mju_user_warning = mujoco_warning;
+  std::atexit(mujoco_warning_summary);
   CLI::App app{"dreamchunk: DREAM-Chunk runtime, host tools and simulation"};
   app.require_subcommand(1);
 
