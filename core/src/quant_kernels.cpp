@@ -6,10 +6,6 @@ namespace dc {
 namespace q {
 namespace {
 
-inline std::int16_t requantize(std::int32_t acc, const std::int32_t* rq, std::int32_t lo, std::int32_t hi) {
-  return static_cast<std::int16_t>(clamp_i32(multiply_by_quantized_multiplier(acc, rq[0], rq[1]), lo, hi));
-}
-
 // Normalised value in Q11 from x and 1/sqrt(v), bounded so that x gamma fits int32.
 inline std::int32_t normalise(std::int32_t x, const QuantizedMultiplier& r) {
   return clamp_i32(multiply_by_quantized_multiplier(x, r.multiplier, r.shift + kNormFracBits), -65535, 65535);
@@ -42,9 +38,7 @@ void linear_reference(const std::int16_t* W, const std::int32_t* bias, const std
       const std::int16_t* w = W + static_cast<long>(o) * in;
       std::int64_t acc = bias[o];
       for (int i = 0; i < in; ++i) acc += static_cast<std::int32_t>(w[i]) * x[i];
-      const std::int32_t* rq = requant + 3 * o;
-      y[o] = static_cast<std::int16_t>(
-          clamp_i32(multiply_by_quantized_multiplier(rounding_narrow_i64(acc, rq[2]), rq[0], rq[1]), lo, hi));
+      y[o] = requantize_wide(acc, requant + 3 * o, lo, hi);
     }
   }
 }
@@ -174,6 +168,8 @@ void add_requantized_reference(std::int16_t* y, const std::int16_t* z, int dim, 
 #if defined(__x86_64__) && defined(__SSE2__)
 #include <immintrin.h>
 
+#include "quant_x86.hpp"
+
 namespace dc {
 namespace q {
 namespace {
@@ -255,16 +251,8 @@ DC_Q_AVX2 inline std::int64_t sum_squares(const std::int16_t* x, int dim, int* d
     hi = _mm256_add_epi32(hi, _mm256_srai_epi32(p, 16));
     lo = _mm256_add_epi32(lo, _mm256_and_si256(p, low16));
   }
-  alignas(32) std::int32_t h[8], l[8];
-  _mm256_store_si256(reinterpret_cast<__m256i*>(h), hi);
-  _mm256_store_si256(reinterpret_cast<__m256i*>(l), lo);
-  std::int64_t sh = 0, sl = 0;
-  for (int k = 0; k < 8; ++k) {
-    sh += h[k];
-    sl += l[k];
-  }
   *done = end;
-  return sh * 65536 + sl;
+  return x86::hsum_wide_avx2(hi, lo);
 }
 
 DC_Q_AVX2 void rms_norm_silu_avx2(std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,

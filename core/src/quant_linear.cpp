@@ -16,22 +16,14 @@
 #define DC_Q_LINEAR_NEON 1
 #elif defined(__SSE2__)
 #include <immintrin.h>
+
+#include "quant_x86.hpp"
 #define DC_Q_LINEAR_SSE2 1
 #endif
 
 namespace dc {
 namespace q {
 namespace {
-
-inline std::int16_t requantize(std::int32_t acc, const std::int32_t* rq, std::int32_t lo, std::int32_t hi) {
-  return static_cast<std::int16_t>(clamp_i32(multiply_by_quantized_multiplier(acc, rq[0], rq[1]), lo, hi));
-}
-
-// int16 weights: (multiplier, shift, pre-shift) per channel.
-inline std::int16_t requantize_wide(std::int64_t acc, const std::int32_t* rq, std::int32_t lo, std::int32_t hi) {
-  return static_cast<std::int16_t>(
-      clamp_i32(multiply_by_quantized_multiplier(rounding_narrow_i64(acc, rq[2]), rq[0], rq[1]), lo, hi));
-}
 
 // The scalar part the int16-weight twins share: sum_{from <= i < to} w[i] x[i] in int64.
 inline std::int64_t dot_wide(const std::int16_t* w, const std::int16_t* x, int from, int to) {
@@ -298,17 +290,7 @@ void linear_sse2(const std::int16_t* W, const std::int32_t* bias, const std::int
 }
 
 namespace {
-__attribute__((target("avx2"))) std::int64_t hsum_wide_avx2(__m256i hi, __m256i lo) {
-  alignas(32) std::int32_t h[8], l[8];
-  _mm256_store_si256(reinterpret_cast<__m256i*>(h), hi);
-  _mm256_store_si256(reinterpret_cast<__m256i*>(l), lo);
-  std::int64_t sh = 0, sl = 0;
-  for (int k = 0; k < 8; ++k) {
-    sh += h[k];
-    sl += l[k];
-  }
-  return wide_total(sh, sl);
-}
+using x86::hsum_wide_avx2;
 
 __attribute__((target("avx2"))) void linear_w16_avx2(const std::int16_t* W, const std::int32_t* bias,
                                                      const std::int32_t* requant, int out, int in,

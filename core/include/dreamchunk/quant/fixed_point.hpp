@@ -71,6 +71,16 @@ inline std::int32_t rounding_narrow_i64(std::int64_t x, int exponent) {
   return saturate_i32((x >> exponent) + (remainder > threshold ? 1 : 0));
 }
 
+// One Linear output channel's requantization, int32 accumulator to int16 in [lo, hi]:
+// rq = (multiplier, shift) for int8 weights; requantize_wide: rq = (multiplier, shift,
+// pre-shift) for int16 weights, the int64 accumulator narrowed first.
+inline std::int16_t requantize(std::int32_t acc, const std::int32_t* rq, std::int32_t lo, std::int32_t hi) {
+  return static_cast<std::int16_t>(clamp_i32(multiply_by_quantized_multiplier(acc, rq[0], rq[1]), lo, hi));
+}
+inline std::int16_t requantize_wide(std::int64_t acc, const std::int32_t* rq, std::int32_t lo, std::int32_t hi) {
+  return requantize(rounding_narrow_i64(acc, rq[2]), rq, lo, hi);
+}
+
 inline bool valid_multiplier(std::int32_t m, std::int32_t shift) {
   return m >= kMinMultiplier && shift >= kMinShift && shift <= kMaxShift;
 }
