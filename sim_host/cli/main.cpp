@@ -359,15 +359,15 @@ int main(int argc, char** argv) {
   // quantize
   CLI::App* qz = app.add_subcommand("quantize", "Quantize a float JEPA world model to int8, calibrated on demonstrations");
   std::string qz_in, qz_calib, qz_out, qz_heldout;
-  std::string qz_policy = std::string(DC_SHIPPED_MODELS_DIR) + "/so101_pick_insert/policy.dcm";
+  std::string qz_policy;  // default: policy.dcm next to --in (the model's own task)
   int qz_candidates = 10;
   dc::quant::QuantizeOptions qz_opt;
   qz->add_option("--in", qz_in, "Float JEPA model file (kind 1)")->required();
   qz->add_option("--calib", qz_calib, "Calibration demonstrations (dreamchunk collect)")->required();
   qz->add_option("--out", qz_out, "int8 model file to write (kind 4)")->required();
   qz->add_option("--heldout", qz_heldout, "Held-out demonstrations: measure float vs int8 selection agreement");
-  qz->add_option("--policy", qz_policy, "Flow policy that samples the candidates of the agreement check")
-      ->capture_default_str();
+  qz->add_option("--policy", qz_policy,
+                 "Flow policy that samples the candidates of the agreement check (default: policy.dcm next to --in)");
   qz->add_option("--latent-headroom", qz_opt.latent_headroom, "Latent step = headroom x max |z| / 127")
       ->capture_default_str()->check(CLI::Range(0.05, 4.0));
   qz->add_option("--activation-bits", qz_opt.activation_bits, "Hidden activations: 8 or 16 (the latent stays int8)")
@@ -410,6 +410,10 @@ int main(int argc, char** argv) {
     if (!qz_heldout.empty()) {
       DemoSet held;
       if (!read_demos(qz_heldout, &held, &error)) fail(qz_heldout + ": " + error);
+      if (qz_policy.empty()) {
+        const std::size_t slash = qz_in.find_last_of('/');
+        qz_policy = (slash == std::string::npos ? std::string(".") : qz_in.substr(0, slash)) + "/policy.dcm";
+      }
       if (!dc::train::load_model_file(qz_policy, &pm, &error)) fail(qz_policy + ": " + error);
       dc::quant::AgreementReport ar;
       if (!dc::quant::measure_agreement(fm.view, qm.view, pm.view, held, qz_candidates, 1, &ar, &error)) fail(error);

@@ -467,6 +467,12 @@ bool measure_impl(const ModelView& float_model, const ModelView& int8_model, con
     return false;
   }
   const int o_dim = fm->obs_dim(), a_dim = fm->action_dim(), dim = fm->latent_dim(), h = pol.chunk_length();
+  if (pol.obs_dim() != o_dim || pol.action_dim() != a_dim) {
+    *error = "the policy's observation / action sizes (" + std::to_string(pol.obs_dim()) + " / " +
+             std::to_string(pol.action_dim()) + ") do not match the world model's (" + std::to_string(o_dim) + " / " +
+             std::to_string(a_dim) + "): pass the policy of the model's task with --policy";
+    return false;
+  }
   if (demos.obs_dim != o_dim || candidates > Caps::kMaxCandidates || h > Caps::kMaxChunk || h < 2) {
     *error = "demonstrations, candidates or chunk length do not fit";
     return false;

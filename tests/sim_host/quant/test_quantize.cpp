@@ -77,3 +77,24 @@ TEST_CASE("quantize: refuses a model that is not a float JEPA") {
   CHECK_FALSE(quant::quantize_jepa(rm.view, calib, quant::QuantizeOptions{}, "{}", &out, &rep, &error));
   CHECK(error.find("not a JEPA") != std::string::npos);
 }
+
+TEST_CASE("quantize: the agreement check refuses a policy of another task") {
+  // The Panda policy (14 observations, 8 actions) against the SO-101 LeWM: a named
+  // error, not chunks read past the policy's action rows.
+  const std::string models = std::string(DC_SHIPPED_MODELS_DIR);
+  train::LoadedModel fm, pm;
+  sim::DemoSet calib, held;
+  std::string error;
+  REQUIRE(train::load_model_file(models + "/so101_pick_insert/lewm.dcm", &fm, &error));
+  REQUIRE(train::load_model_file(models + "/panda_insert_perturbed/policy.dcm", &pm, &error));
+  REQUIRE(sim::read_demos(std::string(DC_TEST_DATA_DIR) + "/so101_pick_insert_calib5.demos", &calib, &error));
+  REQUIRE(sim::read_demos(std::string(DC_TEST_DATA_DIR) + "/so101_pick_insert_heldout3.demos", &held, &error));
+  std::vector<std::uint8_t> q;
+  quant::QuantizeReport rep;
+  REQUIRE(quant::quantize_jepa(fm.view, calib, quant::QuantizeOptions{}, "{}", &q, &rep, &error));
+  ModelView qv;
+  REQUIRE(parse_model(ByteSpan{q.data(), q.size()}, &qv) == Error::kOk);
+  quant::AgreementReport ar;
+  CHECK_FALSE(quant::measure_agreement(fm.view, qv, pm.view, held, 10, 1, &ar, &error));
+  CHECK(error.find("do not match the world model") != std::string::npos);
+}
