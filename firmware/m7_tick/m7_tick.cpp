@@ -13,6 +13,7 @@
 #include "dreamchunk/capacity.hpp"
 #include "dreamchunk/execution_cycle.hpp"
 #include "dreamchunk/firmware/tick_recording.hpp"
+#include "dreamchunk/model_macs.hpp"
 #include "dreamchunk/quant/jepa_int8_model.hpp"
 
 extern "C" const std::uint8_t dc_m7_model[], dc_m7_model_end[], dc_m7_recording[], dc_m7_recording_end[];
@@ -49,11 +50,6 @@ void timer_start() {
   kTimer->ctrl = 1;
 }
 std::uint32_t timer_now() { return 0xFFFFFFFFu - kTimer->value; }  // counts since start
-
-long layer_macs(const dc::ModelView& v, dc::TensorId id) {
-  const dc::TensorSpec* s = v.spec(id);
-  return s != nullptr ? static_cast<long>(s->rows) * s->cols : 0;
-}
 
 }  // namespace
 
@@ -116,11 +112,8 @@ int main() {
     if (tel.predictor_steps > max_steps) max_steps = tel.predictor_steps;
     acted += tel.action_valid ? 1u : 0u;
   }
-  const long encode_macs = layer_macs(view, dc::TensorId::kEncW0) + layer_macs(view, dc::TensorId::kEncW1) +
-                           layer_macs(view, dc::TensorId::kProjW0) + layer_macs(view, dc::TensorId::kProjW1);
-  const long predict_macs = layer_macs(view, dc::TensorId::kActW0) + layer_macs(view, dc::TensorId::kActW1) +
-                            layer_macs(view, dc::TensorId::kPredW0) + layer_macs(view, dc::TensorId::kPredW1) +
-                            layer_macs(view, dc::TensorId::kPredW2);
+  const dc::JepaMacs macs = dc::jepa_macs(view);
+  const long encode_macs = static_cast<long>(macs.encode), predict_macs = static_cast<long>(macs.predict);
   const long worst_macs = encode_macs + static_cast<long>(max_steps) * predict_macs + c.candidates * g_model.latent_dim();
   std::printf("instructions per tick: mean %lu, min %lu, max %lu (tick %lu); %lu ticks acted\n",
               static_cast<unsigned long>(sum / rec.ticks), static_cast<unsigned long>(min_cost),

@@ -22,6 +22,7 @@
 #include "dreamchunk/execution_cycle.hpp"
 #include "dreamchunk/jepa_model.hpp"
 #include "dreamchunk/latent_matcher.hpp"
+#include "dreamchunk/model_macs.hpp"
 #include "dreamchunk/quant/jepa_int8_model.hpp"
 #include "quant/quantize.hpp"
 #include "train/export.hpp"
@@ -92,16 +93,7 @@ Setup& setup() {
 
 // Multiply-accumulates of one predictor evaluation: the rows x cols of its Linear layers
 // (action MLP and predictor), from the float file's shapes.
-long predictor_macs() {
-  const dc::ModelView& v = setup().float_file.view;
-  long macs = 0;
-  for (dc::TensorId id : {dc::TensorId::kActW0, dc::TensorId::kActW1, dc::TensorId::kPredW0, dc::TensorId::kPredW1,
-                          dc::TensorId::kPredW2}) {
-    const dc::TensorSpec* t = v.spec(id);
-    if (t != nullptr) macs += static_cast<long>(t->rows) * t->cols;
-  }
-  return macs;
-}
+long predictor_macs() { return static_cast<long>(dc::jepa_macs(setup().float_file.view).predict); }
 
 template <class Model, class Pool>
 void run_predict(benchmark::State& state, Model& m, Pool& pool) {

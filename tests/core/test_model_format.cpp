@@ -7,6 +7,7 @@
 #include "dreamchunk/crc32.hpp"
 #include "dreamchunk/jepa_model.hpp"
 #include "dreamchunk/model_format.hpp"
+#include "dreamchunk/model_macs.hpp"
 #include "dreamchunk/rssm_model.hpp"
 #include "test_caps.hpp"
 #include "test_models.hpp"
@@ -70,6 +71,19 @@ TEST_CASE("a written model parses and views its tensors in place") {
   CHECK(g_jepa.bind(v) == Error::kOk);
   CHECK(g_jepa.latent_dim() == 16);
   CHECK(std::strcmp(tensor_name(TensorId::kPredLnBias), "pred_ln.bias") == 0);
+}
+
+TEST_CASE("jepa_macs counts the encoder's and the predictor's Linear MACs from the layer table") {
+  const std::size_t n = make_jepa();
+  ModelView v;
+  REQUIRE(parse_model(ByteSpan{g_file, n}, &v) == Error::kOk);
+  // small_jepa_dims(): obs 12, action 3, hidden 32, embed 16, latent 16, action hidden 16,
+  // action embed 16, predictor hidden 32 (SPEC section 2's layer shapes).
+  const JepaMacs m = jepa_macs(v);
+  CHECK(m.encode == 12u * 32 + 32u * 16 + 16u * 32 + 32u * 16);
+  CHECK(m.predict == 3u * 16 + 16u * 16 + (16u + 16) * 32 + 32u * 32 + 32u * 16);
+  ModelView empty;
+  CHECK(jepa_macs(empty).encode == 0);
 }
 
 TEST_CASE("an RSSM file parses and binds; kinds cannot be swapped") {
