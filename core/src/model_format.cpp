@@ -110,6 +110,7 @@ const char* tensor_name(TensorId id) {
       "pol.w3", "pol.b3",
       "q.params", "enc.rq0", "enc.lut0", "enc.rq1", "proj.rq0", "proj.lut0", "proj.rq1",
       "act.rq0", "act.lut0", "act.rq1", "pred.rq0", "pred.lut0", "pred.rq1", "pred.lut1", "pred.rq2",
+      "q.obs_in.offset", "q.obs_in.rq", "q.act_in.offset", "q.act_in.rq",
   };
   static_assert(sizeof kNames / sizeof kNames[0] == static_cast<int>(TensorId::kTensorIdEnd),
                 "one name per tensor id");
@@ -130,7 +131,7 @@ std::size_t dtype_size(DType t) {
 int expected_tensors(ModelKind kind, const ModelDims& d, TensorSpec* out, Error* err, std::uint32_t flags) {
   Specs s{out};
   *err = Error::kOk;
-  if ((flags & ~kFlagInt16Weights) != 0 || ((flags & kFlagInt16Weights) != 0 && kind != ModelKind::kJepaInt8)) {
+  if ((flags & ~kInt8LayoutFlags) != 0 || (flags != 0 && kind != ModelKind::kJepaInt8)) {
     *err = Error::kUnsupportedVersion;
     return -1;
   }
@@ -150,6 +151,12 @@ int expected_tensors(ModelKind kind, const ModelDims& d, TensorSpec* out, Error*
                         Z = d[kDimLatent], AH = d[kDimActionHidden], AE = d[kDimActionEmbed],
                         PH = d[kDimPredHidden];
     s.add(TensorId::kQParams, kQParamCount, 1, DType::kI32);
+    if ((flags & kFlagElementInputs) != 0) {
+      s.add(TensorId::kQObsInOffset, O, 1, DType::kI32);
+      s.add(TensorId::kQObsInRq, O, 2, DType::kI32);
+      s.add(TensorId::kQActInOffset, A, 1, DType::kI32);
+      s.add(TensorId::kQActInRq, A, 2, DType::kI32);
+    }
     s.q_dense_norm(TensorId::kEncW0, TensorId::kQEncRq0, TensorId::kQEncLut0, H, O);
     s.q_dense(TensorId::kEncW1, TensorId::kQEncRq1, E, H);
     s.q_dense_norm(TensorId::kProjW0, TensorId::kQProjRq0, TensorId::kQProjLut0, H, E);
@@ -357,7 +364,7 @@ Error parse_model(ByteSpan file, ModelView* out) {
   if (reinterpret_cast<std::uintptr_t>(p) % alignof(float) != 0) return Error::kMisaligned;
   if (crc32(p, file_size - 4) != get_u32(p + file_size - 4)) return Error::kCrcMismatch;
   const std::uint32_t flags = get_u32(p + kOffFlags);
-  if ((flags & ~(kFlagMetadata | kFlagInt16Weights)) != 0) return Error::kUnsupportedVersion;
+  if ((flags & ~(kFlagMetadata | kInt8LayoutFlags)) != 0) return Error::kUnsupportedVersion;
   // Where the tensors must end: before the metadata block, or before the CRC.
   std::size_t tensors_end = file_size - 4;
   std::uint32_t metadata_size = 0;
@@ -372,10 +379,11 @@ Error parse_model(ByteSpan file, ModelView* out) {
   v.kind = kind;
   v.rms_eps = get_f32(p + kOffRmsEps);
   v.ln_eps = get_f32(p + kOffLnEps);
+  v.flags = flags;
   if (!(v.rms_eps > 0.0f) || !(v.ln_eps > 0.0f)) return Error::kBadDimensions;
   for (int i = 0; i < kDimCount; ++i) v.dims[i] = get_u32(p + kOffDims + 4 * static_cast<std::size_t>(i));
   Error err = Error::kOk;
-  const int n = expected_tensors(kind, v.dims, v.specs, &err, flags & kFlagInt16Weights);
+  const int n = expected_tensors(kind, v.dims, v.specs, &err, flags & kInt8LayoutFlags);
   if (n < 0) return err;
   if (n > kMaxTensors) return Error::kOverCapacity;
   if (count != static_cast<std::uint32_t>(n) || table != kModelHeaderSize) return Error::kBadLayerTable;

@@ -11,6 +11,19 @@ inline std::int32_t normalise(std::int32_t x, const QuantizedMultiplier& r) {
   return clamp_i32(multiply_by_quantized_multiplier(x, r.multiplier, r.shift + kNormFracBits), -65535, 65535);
 }
 
+// n x gamma in Q11 x gamma steps. Q11: the normalised value rounded to Q11, then the
+// product (int32). Q15 (kFlagNormQ15): rounded to Q15 (same bound, 2^4 finer), the product
+// in int64, then rounded to Q11 x gamma (ties away from zero): one rounding after the
+// multiplication instead of one before it.
+inline std::int32_t normalised_times_gamma(std::int32_t x, const QuantizedMultiplier& r, std::int32_t gamma,
+                                           std::int32_t frac_bits) {
+  if (frac_bits == kNormFracBits) return normalise(x, r) * gamma;
+  constexpr int kExtra = kNormFracBitsFine - kNormFracBits;
+  const std::int32_t n = clamp_i32(multiply_by_quantized_multiplier(x, r.multiplier, r.shift + kNormFracBitsFine),
+                                   -(65535 << kExtra), 65535 << kExtra);
+  return rounding_narrow_i64(static_cast<std::int64_t>(n) * gamma, kExtra);
+}
+
 }  // namespace
 
 void linear_reference(const std::int8_t* W, const std::int32_t* bias, const std::int32_t* requant,
@@ -58,8 +71,8 @@ void rms_norm_silu_reference(std::int16_t* X, int ldx, int n, int dim, const std
     for (int i = 0; i < dim; ++i) ss += static_cast<std::int32_t>(x[i]) * x[i];
     const QuantizedMultiplier inv = reciprocal_sqrt(ss / dim + p.eps);
     for (int i = 0; i < dim; ++i) {
-      const std::int32_t nq = normalise(x[i], inv);
-      const std::int32_t t = multiply_by_quantized_multiplier(nq * gamma[i], p.gamma_multiplier, p.gamma_shift);
+      const std::int32_t ng = normalised_times_gamma(x[i], inv, gamma[i], p.norm_frac_bits);
+      const std::int32_t t = multiply_by_quantized_multiplier(ng, p.gamma_multiplier, p.gamma_shift);
       x[i] = static_cast<std::int16_t>(silu_lut(t, lut, p.lut_frac_bits, p.out_max));
     }
   }
@@ -82,8 +95,8 @@ void layer_norm_impl(const std::int16_t* X, int ldx, int n, int dim, const std::
     const QuantizedMultiplier inv = reciprocal_sqrt(ss / dim + p.eps);
     for (int i = 0; i < dim; ++i) {
       const std::int32_t d = x[i] * dim - sum;
-      const std::int32_t nq = normalise(d, inv);
-      const std::int32_t v = multiply_by_quantized_multiplier(nq * gamma[i], p.gamma_multiplier, p.gamma_shift);
+      const std::int32_t ng = normalised_times_gamma(d, inv, gamma[i], p.norm_frac_bits);
+      const std::int32_t v = multiply_by_quantized_multiplier(ng, p.gamma_multiplier, p.gamma_shift);
       y[i] = static_cast<Out>(clamp_i32(saturate_i32(static_cast<std::int64_t>(v) + beta[i]), -out_max, out_max));
     }
   }
@@ -369,7 +382,7 @@ const char* norm_variant() { return norms_have_avx2() ? "avx2" : "reference"; }
 
 void rms_norm_silu(std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma, const NormParams& p,
                    const std::int16_t* lut) {
-  if (norms_have_avx2())
+  if (norms_have_avx2() && p.norm_frac_bits == kNormFracBits)  // Q15 norms: the reference
     rms_norm_silu_avx2(X, ldx, n, dim, gamma, p, lut);
   else
     rms_norm_silu_reference(X, ldx, n, dim, gamma, p, lut);
@@ -377,7 +390,7 @@ void rms_norm_silu(std::int16_t* X, int ldx, int n, int dim, const std::int16_t*
 
 void layer_norm(const std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
                 const std::int32_t* beta, const NormParams& p, std::int8_t* Y, int ldy) {
-  if (norms_have_avx2())
+  if (norms_have_avx2() && p.norm_frac_bits == kNormFracBits)
     layer_norm_avx2(X, ldx, n, dim, gamma, beta, p, Y, ldy, 127);
   else
     layer_norm_reference(X, ldx, n, dim, gamma, beta, p, Y, ldy);
@@ -385,7 +398,7 @@ void layer_norm(const std::int16_t* X, int ldx, int n, int dim, const std::int16
 
 void layer_norm(const std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
                 const std::int32_t* beta, const NormParams& p, std::int16_t* Y, int ldy) {
-  if (norms_have_avx2())
+  if (norms_have_avx2() && p.norm_frac_bits == kNormFracBits)
     layer_norm_avx2(X, ldx, n, dim, gamma, beta, p, Y, ldy, 32767);
   else
     layer_norm_reference(X, ldx, n, dim, gamma, beta, p, Y, ldy);

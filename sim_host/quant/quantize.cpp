@@ -144,14 +144,33 @@ struct FloatJepa {
   }
 };
 
+// Per-element range of an input vector (for kFlagElementInputs).
+struct ElementRange {
+  Vec lo, hi;
+  void see(const Vec& v) {
+    if (lo.empty()) {
+      lo = v;
+      hi = v;
+    }
+    for (std::size_t i = 0; i < v.size(); ++i) {
+      lo[i] = std::min(lo[i], v[i]);
+      hi[i] = std::max(hi[i], v[i]);
+    }
+  }
+};
+
 struct Calibration {
   Range obs, act, embed, latent_in, action_embed, pred_out, pred_ln_in, z;
+  ElementRange obs_elements, act_elements;
   HiddenStats enc0, proj0, act0, pred0, pred1;
 };
 
 Vec encode(const FloatJepa& m, const float* o, Calibration* c) {
   Vec x(o, o + m.obs);
-  if (c != nullptr) c->obs.see(x);
+  if (c != nullptr) {
+    c->obs.see(x);
+    c->obs_elements.see(x);
+  }
   const Vec e = m.enc1.linear(m.hidden(m.enc0, x, c ? &c->enc0 : nullptr));
   if (c != nullptr) c->embed.see(e);
   const Vec v = m.proj1.linear(m.hidden(m.proj0, e, c ? &c->proj0 : nullptr));
@@ -163,7 +182,10 @@ Vec encode(const FloatJepa& m, const float* o, Calibration* c) {
 
 Vec predict(const FloatJepa& m, const Vec& z, const float* a, Calibration* c) {
   Vec x(a, a + m.act);
-  if (c != nullptr) c->act.see(x);
+  if (c != nullptr) {
+    c->act.see(x);
+    c->act_elements.see(x);
+  }
   const Vec ea = m.act1.linear(m.hidden(m.act0, x, c ? &c->act0 : nullptr));
   if (c != nullptr) c->action_embed.see(ea);
   Vec in = z;
@@ -274,6 +296,60 @@ struct Builder {
     tensors[l.id] = wide ? bytes_of(w16) : bytes_of(w);
     tensors[static_cast<TensorId>(static_cast<int>(l.id) + 1)] = bytes_of(b);
     tensors[rq_id] = bytes_of(rq);
+  }
+
+  // Per-element input steps (kFlagElementInputs) of a first layer l: element i enters as
+  // q_i = (x_i - c_i) / s_i, c_i the middle of its calibrated range on the Q8.24 grid, s_i
+  // = headroom x half range / 32767. Writes the offset and requantization tables and
+  // returns l with W[:, i] s_i as its columns and b + W c as its bias, so that the layer
+  // is built with input step 1.
+  struct FoldedLayer {
+    FLayer layer;
+    std::vector<float> w, b;
+  };
+  bool element_inputs(const FLayer& l, const ElementRange& r, TensorId offset_id, TensorId rq_id, FoldedLayer* out,
+                      std::string* error) {
+    constexpr double kHeadroom = 3.0, kMinHalfRange = 1.0 / 1024.0;
+    const double q24 = std::ldexp(1.0, kQElementInputFracBits);
+    std::vector<std::int32_t> offsets(static_cast<std::size_t>(l.in)), rq(2 * static_cast<std::size_t>(l.in));
+    std::vector<double> c(static_cast<std::size_t>(l.in)), step(static_cast<std::size_t>(l.in));
+    for (int i = 0; i < l.in; ++i) {
+      const auto k = static_cast<std::size_t>(i);
+      const double lo = r.lo.empty() ? 0.0 : r.lo[k], hi = r.hi.empty() ? 0.0 : r.hi[k];
+      const double half = std::max((hi - lo) / 2.0, kMinHalfRange);
+      if (std::max(std::fabs(lo), std::fabs(hi)) + (kHeadroom - 1.0) * half >= 128.0) {
+        *error = std::string(tensor_name(l.id)) + " input " + std::to_string(i) +
+                 ": calibrated values reach beyond the Q8.24 range of per-element inputs (|x| < 128)";
+        return false;
+      }
+      offsets[k] = round_i32((lo + hi) / 2.0 * q24);
+      c[k] = offsets[k] / q24;
+      step[k] = kHeadroom * half / 32767.0;
+      set_pair(rq.data() + 2 * k, 1.0 / (q24 * step[k]));
+    }
+    tensors[offset_id] = bytes_of(offsets);
+    tensors[rq_id] = bytes_of(rq);
+    out->w.resize(static_cast<std::size_t>(l.out) * l.in);
+    out->b.resize(static_cast<std::size_t>(l.out));
+    for (int o = 0; o < l.out; ++o) {
+      double bias = l.b[o];
+      for (int i = 0; i < l.in; ++i) {
+        const std::size_t j = static_cast<std::size_t>(o) * l.in + i;
+        out->w[j] = static_cast<float>(l.w[j] * step[static_cast<std::size_t>(i)]);
+        bias += static_cast<double>(l.w[j]) * c[static_cast<std::size_t>(i)];
+      }
+      out->b[static_cast<std::size_t>(o)] = static_cast<float>(bias);
+    }
+    out->layer = l;
+    out->layer.w = out->w.data();
+    out->layer.b = out->b.data();
+    return true;
+  }
+
+  void set_pair(std::int32_t* dst, double r) {
+    const auto ms = quantize_multiplier(r, &saturated);
+    dst[0] = ms.first;
+    dst[1] = ms.second;
   }
 
   // gamma (int16, per-tensor step) and the norm's constants: eps in the squared input
@@ -393,12 +469,24 @@ bool quantize_jepa(const ModelView& fm, const sim::DemoSet& calib, const Quantiz
   b.set_multiplier(kQpObsMultiplier, kQpObsShift, q16 / s_obs);
   b.set_multiplier(kQpActMultiplier, kQpActShift, q16 / s_act);
   double s_a = 0;
-  b.hidden(m.enc0, TensorId::kQEncRq0, TensorId::kQEncLut0, kQpEnc0Eps, s_obs, c.enc0, m.rms_eps, &s_a);
+  Builder::FoldedLayer enc0_in, act0_in;
+  const FLayer* enc0 = &m.enc0;
+  const FLayer* act0 = &m.act0;
+  double s_enc0_in = s_obs, s_act0_in = s_act;
+  if (opt.element_inputs) {
+    if (!b.element_inputs(m.enc0, c.obs_elements, TensorId::kQObsInOffset, TensorId::kQObsInRq, &enc0_in, error) ||
+        !b.element_inputs(m.act0, c.act_elements, TensorId::kQActInOffset, TensorId::kQActInRq, &act0_in, error))
+      return false;
+    enc0 = &enc0_in.layer;
+    act0 = &act0_in.layer;
+    s_enc0_in = s_act0_in = 1.0;
+  }
+  b.hidden(*enc0, TensorId::kQEncRq0, TensorId::kQEncLut0, kQpEnc0Eps, s_enc0_in, c.enc0, m.rms_eps, &s_a);
   b.linear(m.enc1, TensorId::kQEncRq1, s_a, s_e);
   b.hidden(m.proj0, TensorId::kQProjRq0, TensorId::kQProjLut0, kQpProj0Eps, s_e, c.proj0, m.rms_eps, &s_a);
   b.linear(m.proj1, TensorId::kQProjRq1, s_a, s_vl);
   b.layer_norm(m.lln_g, m.lln_b, m.latent, TensorId::kLatentLnScale, kQpLatentLnEps, s_vl, m.ln_eps, s_z);
-  b.hidden(m.act0, TensorId::kQActRq0, TensorId::kQActLut0, kQpAct0Eps, s_act, c.act0, m.rms_eps, &s_a);
+  b.hidden(*act0, TensorId::kQActRq0, TensorId::kQActLut0, kQpAct0Eps, s_act0_in, c.act0, m.rms_eps, &s_a);
   b.linear(m.act1, TensorId::kQActRq1, s_a, s_ea);
   b.hidden(m.pred0, TensorId::kQPredRq0, TensorId::kQPredLut0, kQpPred0Eps, s_z, c.pred0, m.rms_eps, &s_a, m.latent,
            s_ea / s_z);
@@ -411,7 +499,8 @@ bool quantize_jepa(const ModelView& fm, const sim::DemoSet& calib, const Quantiz
   std::memcpy(&bits, &zf, sizeof bits);
   b.qp[kQpLatentScaleBits] = static_cast<std::int32_t>(bits);
 
-  const std::uint32_t layout = opt.weight_bits == 16 ? kFlagInt16Weights : 0u;
+  const std::uint32_t layout = (opt.weight_bits == 16 ? kFlagInt16Weights : 0u) |
+                                (opt.element_inputs ? kFlagElementInputs : 0u) | (opt.norm_q15 ? kFlagNormQ15 : 0u);
   const std::size_t size = model_file_size(ModelKind::kJepaInt8, fm.dims, metadata_json.size(), layout);
   file->assign(size + 16, 0);
   std::size_t written = 0;

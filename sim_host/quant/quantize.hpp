@@ -31,6 +31,12 @@ struct QuantizeOptions {
   // Activation domains' steps from this percentile of |value| over the calibration
   // samples (100: the maximum). The latent keeps its maximum (one grid for every dream).
   double calib_percentile = 100.0;
+  // Per-element input steps (kFlagElementInputs): each observation and action element
+  // gets its own offset (the middle of its calibrated range) and step (3 x its half range
+  // / 32767), folded into the first Linear's columns and bias; else one step per tensor.
+  bool element_inputs = true;
+  // Norms in Q15 with a 64-bit n x gamma (kFlagNormQ15); else Q11 in 32 bits.
+  bool norm_q15 = true;
 };
 
 struct QuantizeReport {

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <initializer_list>
 
 #include "dreamchunk/crc32.hpp"
 #include "dreamchunk/execution_cycle.hpp"
@@ -277,6 +278,51 @@ TEST_CASE("RMSNorm and LayerNorm in fixed point against double") {
   }
 }
 
+TEST_CASE("LayerNorm with Q15 normalised values: within a step of double at int16 outputs, where Q11 is not") {
+  // A normalised unit x the largest gamma is ~16000 int16 output steps (an int16 latent):
+  // Q11 rounds n to 1/2048 before the product, up to ~4 steps of error; Q15 rounds after.
+  Pcg32 rng(61);
+  const int dim = 64, n = 4;
+  static std::int16_t x[n * 64], g[64];
+  static std::int32_t beta[64];
+  static std::int16_t y11[n * 64], y15[n * 64];
+  double worst11 = 0, worst15 = 0;
+  for (int t = 0; t < 40; ++t) {
+    const std::int32_t amp = random_i32(rng, 2000, 30000);
+    for (int i = 0; i < n * 64; ++i) x[i] = static_cast<std::int16_t>(random_i32(rng, -amp, amp));
+    for (int i = 0; i < 64; ++i) {
+      g[i] = static_cast<std::int16_t>(random_i32(rng, -32767, 32767));
+      beta[i] = random_i32(rng, -100, 100);
+    }
+    q::NormParams p;
+    p.eps = random_i32(rng, 0, 10);
+    p.gamma_multiplier = q::kMinMultiplier + static_cast<std::int32_t>(rng.next() >> 2);
+    p.gamma_shift = -12;
+    const double gscale = p.gamma_multiplier / 2147483648.0 * std::ldexp(1.0, p.gamma_shift) * 2048.0;
+    q::layer_norm_reference(x, 64, n, dim, g, beta, p, y11, 64);
+    p.norm_frac_bits = q::kNormFracBitsFine;
+    q::layer_norm_reference(x, 64, n, dim, g, beta, p, y15, 64);
+    for (int r = 0; r < n; ++r) {
+      double mean = 0, var = 0;
+      for (int i = 0; i < dim; ++i) mean += x[r * 64 + i];
+      mean /= dim;
+      for (int i = 0; i < dim; ++i) var += (x[r * 64 + i] - mean) * (x[r * 64 + i] - mean);
+      var /= dim;
+      const double inv_std = 1.0 / std::sqrt(var + p.eps / (static_cast<double>(dim) * dim));
+      for (int i = 0; i < dim; ++i) {
+        const double exact = std::fmin(32767.0, std::fmax(-32767.0, (x[r * 64 + i] - mean) * inv_std * g[i] * gscale + beta[i]));
+        // (Plain comparisons: GCC 12's aarch64 vectoriser fails on an fmax reduction here.)
+        const double e11 = std::fabs(y11[r * 64 + i] - exact), e15 = std::fabs(y15[r * 64 + i] - exact);
+        if (e11 > worst11) worst11 = e11;
+        if (e15 > worst15) worst15 = e15;
+      }
+    }
+  }
+  std::printf("LayerNorm, int16 output, worst error against double: Q11 %.2f steps, Q15 %.2f steps\n", worst11, worst15);
+  CHECK(worst15 <= 1.0);
+  CHECK(worst11 > 2.0 * worst15);
+}
+
 TEST_CASE("RMSNorm + SiLU and LayerNorm: the build's twins equal the references bit for bit") {
   std::printf("norm twin on this build: %s\n", q::norm_variant());
   Pcg32 rng(8);
@@ -307,6 +353,7 @@ TEST_CASE("RMSNorm + SiLU and LayerNorm: the build's twins equal the references 
     p.gamma_shift = random_i32(rng, -24, 4);  // both branches of the requantization
     p.lut_frac_bits = wide ? 0 : 7;
     p.out_max = wide ? 32767 : 127;
+    p.norm_frac_bits = t % 3 == 0 ? q::kNormFracBitsFine : q::kNormFracBits;  // Q15: the dispatch keeps the reference
     q::rms_norm_silu(x, 72, n, dim, g, p, lut);
     q::rms_norm_silu_reference(xr, 72, n, dim, g, p, lut);
     q::layer_norm(xr, 72, n, dim, g, beta, p, y16, 72);  // xr: the same input rows again
@@ -487,20 +534,38 @@ TEST_CASE("int8 model file: one named error per bad quantization value") {
 // The seeded file with int16 weights (kFlagInt16Weights): w16 = 256 w8 + a seeded low
 // byte, bias x 256, pre-shift 8, so the activations stay in the seeded ranges and the
 // low bytes and the narrowing's rounding change every result.
+// With kFlagElementInputs the four input tables are seeded: offsets within +-0.25 (Q8.24),
+// steps giving the per-tensor inputs' ~8000 int16 steps per unit (2^8 more fractional bits).
 struct WideFromInt8 {
   const ModelView* v;
   Pcg32 rng;
+  std::uint32_t flags = kFlagInt16Weights;
 };
 void fill_wide(void* ctx, const TensorSpec& spec, void* dst) {
   auto* c = static_cast<WideFromInt8*>(ctx);
   const ModelView& v = *c->v;
+  const std::size_t count = static_cast<std::size_t>(spec.rows) * spec.cols;
+  if (spec.id == TensorId::kQObsInOffset || spec.id == TensorId::kQActInOffset) {
+    auto* off = static_cast<std::int32_t*>(dst);
+    for (std::size_t i = 0; i < count; ++i) off[i] = random_i32(c->rng, -(1 << 22), 1 << 22);
+    return;
+  }
+  if (spec.id == TensorId::kQObsInRq || spec.id == TensorId::kQActInRq) {
+    auto* rq = static_cast<std::int32_t*>(dst);
+    for (std::uint32_t i = 0; i < spec.rows; ++i) {
+      rq[2 * i] = test::seeded_multiplier(c->rng);
+      rq[2 * i + 1] = (spec.id == TensorId::kQObsInRq ? -11 : -12) - static_cast<std::int32_t>(c->rng.bounded(2));
+    }
+    return;
+  }
   const TensorSpec* src = v.spec(spec.id);
   const std::uint8_t* bytes = nullptr;
   for (int i = 0; i < v.tensor_count; ++i)
     if (v.specs[i].id == spec.id) bytes = v.bytes[i];
-  const std::size_t count = static_cast<std::size_t>(spec.rows) * spec.cols;
   const char* name = tensor_name(spec.id);
-  if (std::strstr(name, ".rq") != nullptr) {
+  if ((c->flags & kFlagInt16Weights) == 0) {
+    std::memcpy(dst, bytes, count * dtype_size(spec.dtype));
+  } else if (std::strstr(name, ".rq") != nullptr) {
     auto* rq = static_cast<std::int32_t*>(dst);
     const auto* r8 = reinterpret_cast<const std::int32_t*>(bytes);
     for (std::uint32_t o = 0; o < spec.rows; ++o) {
@@ -528,18 +593,20 @@ void fill_wide(void* ctx, const TensorSpec& spec, void* dst) {
 alignas(16) std::uint8_t g_wide_file[96 * 1024];
 
 template <class Model, class Cycle>
-std::uint32_t golden_run(Model& model, Cycle& cycle, int latent_bits, bool wide_weights = false) {
+std::uint32_t golden_run(Model& model, Cycle& cycle, int latent_bits, std::uint32_t layout_flags = 0) {
   using L = typename Model::Latent;
   constexpr int kN = 6, kH = 8, kS = 6, kObs = 12, kAct = 3;
   std::size_t n = test::make_int8_seeded_model(test::small_jepa_dims(), 77, g_file, sizeof g_file, latent_bits);
   REQUIRE(parse_model(ByteSpan{g_file, n}, &g_view) == Error::kOk);
-  if (wide_weights) {
-    WideFromInt8 ctx{&g_view, Pcg32(78)};
+  if (layout_flags != 0) {
+    WideFromInt8 ctx{&g_view, Pcg32(78), layout_flags};
     n = 0;
     REQUIRE(write_model_raw(ModelKind::kJepaInt8, g_view.dims, g_view.rms_eps, g_view.ln_eps, fill_wide, &ctx,
-                            g_wide_file, sizeof g_wide_file, &n, nullptr, 0, kFlagInt16Weights) == Error::kOk);
+                            g_wide_file, sizeof g_wide_file, &n, nullptr, 0, layout_flags) == Error::kOk);
     REQUIRE(parse_model(ByteSpan{g_wide_file, n}, &g_view) == Error::kOk);
-    REQUIRE(g_view.tensor_i16(TensorId::kPredW1) != nullptr);
+    REQUIRE(g_view.flags == layout_flags);
+    REQUIRE((g_view.tensor_i16(TensorId::kPredW1) != nullptr) == ((layout_flags & kFlagInt16Weights) != 0));
+    REQUIRE((g_view.tensor_i32(TensorId::kQObsInRq) != nullptr) == ((layout_flags & kFlagElementInputs) != 0));
   }
   REQUIRE(model.bind(g_view) == Error::kOk);
   CycleConfig c;
@@ -595,8 +662,9 @@ std::uint32_t golden_run(Model& model, Cycle& cycle, int latent_bits, bool wide_
       state[i] = state[i] * 7 / 8 + u / 4 + ((t + i) % 7) * 16 - 48;
     }
   }
-  std::printf("golden hash, int%d latent, int%d weights: 0x%08x (%d matched ticks, %d with distinct dreams)\n",
-              latent_bits, wide_weights ? 16 : 8, static_cast<unsigned>(h), matched, distinct);
+  std::printf("golden hash, int%d latent, int%d weights, layout flags 0x%x: 0x%08x (%d matched ticks, %d with distinct dreams)\n",
+              latent_bits, (layout_flags & kFlagInt16Weights) != 0 ? 16 : 8, static_cast<unsigned>(layout_flags),
+              static_cast<unsigned>(h), matched, distinct);
   CHECK(matched == 8 * kS - 1);
   CHECK(exact == matched);
   CHECK(distinct > matched / 2);  // the dreams really differ: the hash is not of a constant
@@ -617,11 +685,41 @@ TEST_CASE("golden: int16-latent dreams and selections hash the same on every tar
 }
 
 TEST_CASE("golden: int16-weight, int16-latent dreams and selections hash the same on every target") {
-  CHECK(golden_run(g_model16, g_cycle16, 16, true) == 0x010f6497u);
+  CHECK(golden_run(g_model16, g_cycle16, 16, kFlagInt16Weights) == 0x010f6497u);
+}
+
+TEST_CASE("golden: per-element inputs and Q15 norms (the shipped layout) hash the same on every target") {
+  const std::uint32_t h = golden_run(g_model16, g_cycle16, 16, kFlagInt16Weights | kFlagElementInputs | kFlagNormQ15);
+  CHECK(h != 0x010f6497u);  // the tables and the norms' precision change the results
+  CHECK(h == 0xb4325bffu);
+}
+
+TEST_CASE("per-element input tables: named errors, and the flags belong to kind 4") {
+  std::size_t n = test::make_int8_seeded_model(test::small_jepa_dims(), 77, g_file, sizeof g_file, 8);
+  REQUIRE(parse_model(ByteSpan{g_file, n}, &g_view) == Error::kOk);
+  WideFromInt8 ctx{&g_view, Pcg32(79), kFlagElementInputs};
+  REQUIRE(write_model_raw(ModelKind::kJepaInt8, g_view.dims, g_view.rms_eps, g_view.ln_eps, fill_wide, &ctx,
+                          g_wide_file, sizeof g_wide_file, &n, nullptr, 0, kFlagElementInputs) == Error::kOk);
+  ModelView v;
+  REQUIRE(parse_model(ByteSpan{g_wide_file, n}, &v) == Error::kOk);
+  CHECK(g_model.bind(v) == Error::kOk);
+  const std::size_t off =
+      static_cast<std::size_t>(reinterpret_cast<const std::uint8_t*>(v.tensor_i32(TensorId::kQActInRq)) - g_wide_file);
+  put_i32(g_wide_file + off + 8, q::kMinMultiplier - 1);  // element 1's multiplier
+  reseal(g_wide_file, n);
+  CHECK(parse_model(ByteSpan{g_wide_file, n}, &v) == Error::kBadRequantMultiplier);
+  put_i32(g_wide_file + off + 8, q::kMinMultiplier);
+  put_i32(g_wide_file + off + 12, q::kMaxShift + 1);
+  reseal(g_wide_file, n);
+  CHECK(parse_model(ByteSpan{g_wide_file, n}, &v) == Error::kBadRequantShift);
+  for (std::uint32_t f : {kFlagElementInputs, kFlagNormQ15, std::uint32_t{16}}) {
+    CHECK(write_model_raw(ModelKind::kJepa, g_view.dims, 1e-6f, 1e-5f, fill_wide, &ctx, g_wide_file, sizeof g_wide_file,
+                          &n, nullptr, 0, f) == Error::kUnsupportedVersion);
+  }
 }
 
 TEST_CASE("int16-weight model file: named errors for the pre-shift and the flag") {
-  WideFromInt8 ctx{&g_view, Pcg32(78)};
+  WideFromInt8 ctx{&g_view, Pcg32(78), kFlagInt16Weights};
   std::size_t n = test::make_int8_seeded_model(test::small_jepa_dims(), 77, g_file, sizeof g_file, 16);
   REQUIRE(parse_model(ByteSpan{g_file, n}, &g_view) == Error::kOk);
   REQUIRE(write_model_raw(ModelKind::kJepaInt8, g_view.dims, g_view.rms_eps, g_view.ln_eps, fill_wide, &ctx,

@@ -25,9 +25,17 @@ constexpr int kMaxTensors = 48;
 // its bytes (UTF-8 JSON by convention: the training config), then a u32 length, then the
 // CRC. Bit 1 (kind 4 only): every Linear weight is int16 per output channel and its
 // requantization row is (multiplier, shift, pre-shift): the int64 accumulator is first
-// divided by 2^pre-shift (docs/quantization.md). Any other bit is refused.
+// divided by 2^pre-shift (docs/quantization.md). Bit 2 (kind 4 only): per-element
+// input steps: every observation and action element has its own offset and step
+// (tensors q.obs_in.* and q.act_in.*, Q8.24 inputs) instead of the one per-tensor step.
+// Bit 3 (kind 4 only): the norms keep the normalised value in Q15 and multiply it by
+// gamma in 64 bits (else Q11 in 32 bits). Any other bit is refused.
 constexpr std::uint32_t kFlagMetadata = 1u;
 constexpr std::uint32_t kFlagInt16Weights = 2u;
+constexpr std::uint32_t kFlagElementInputs = 4u;
+constexpr std::uint32_t kFlagNormQ15 = 8u;
+// The layout flags of kind 4 (everything but the metadata bit).
+constexpr std::uint32_t kInt8LayoutFlags = kFlagInt16Weights | kFlagElementInputs | kFlagNormQ15;
 
 enum class ModelKind : std::uint16_t {
   kJepa = 1,  // LeWM / EB-JEPA: deterministic latent, SPEC section 2
@@ -94,6 +102,9 @@ enum class TensorId : std::uint16_t {
   // SiLU table. Weights, biases and norms reuse the float ids with integer dtypes.
   kQParams, kQEncRq0, kQEncLut0, kQEncRq1, kQProjRq0, kQProjLut0, kQProjRq1,
   kQActRq0, kQActLut0, kQActRq1, kQPredRq0, kQPredLut0, kQPredRq1, kQPredLut1, kQPredRq2,
+  // int8 JEPA with kFlagElementInputs: per observation / action element the offset
+  // (int32, Q8.24) and the requantization (multiplier, shift) to its int16 input step.
+  kQObsInOffset, kQObsInRq, kQActInOffset, kQActInRq,
   kTensorIdEnd
 };
 
@@ -125,6 +136,7 @@ enum QParam : int {
   kQParamCount
 };
 constexpr int kQInputFracBits = 16;  // float inputs enter as Q16.16
+constexpr int kQElementInputFracBits = 24;  // with kFlagElementInputs: Q8.24 (|x| < 128)
 
 // The tensors a kind needs, in file order, with shapes derived from the dimensions.
 // Returns the count, or -1 with *err set for an unknown kind or unusable dimensions.
@@ -136,6 +148,7 @@ struct ModelView {
   ModelDims dims;
   float rms_eps = 0.0f;
   float ln_eps = 0.0f;
+  std::uint32_t flags = 0;  // the header's flags (kFlagMetadata, kind 4's layout flags)
   int tensor_count = 0;
   TensorSpec specs[kMaxTensors] = {};
   const float* data[kMaxTensors] = {};  // f32 tensors: points into the parsed span; else null

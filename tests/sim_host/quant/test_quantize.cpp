@@ -17,7 +17,7 @@ using namespace dc;
 namespace {
 
 void check_model(const char* wm, int latent_bits = 8, int activation_bits = 8, double agreement_floor = 0.5,
-                 int weight_bits = 8) {
+                 int weight_bits = 8, bool element_inputs = true) {
   const std::string models = std::string(DC_SHIPPED_MODELS_DIR) + "/so101_pick_insert/";
   train::LoadedModel fm, pm;
   sim::DemoSet calib, held;
@@ -32,6 +32,7 @@ void check_model(const char* wm, int latent_bits = 8, int activation_bits = 8, d
   opt.latent_bits = latent_bits;
   opt.activation_bits = activation_bits;
   opt.weight_bits = weight_bits;
+  opt.element_inputs = opt.norm_q15 = element_inputs;
   REQUIRE(quant::quantize_jepa(fm.view, calib, opt, "{}", &a, &rep, &error));
   REQUIRE(quant::quantize_jepa(fm.view, calib, opt, "{}", &b, &rep, &error));
   CHECK(a == b);  // deterministic
@@ -44,9 +45,10 @@ void check_model(const char* wm, int latent_bits = 8, int activation_bits = 8, d
   quant::AgreementReport ar;
   REQUIRE(quant::measure_agreement(fm.view, qv, pm.view, held, 10, 1, &ar, &error));
   const double agree = static_cast<double>(ar.agreeing) / static_cast<double>(ar.ticks);
-  std::printf("%s int8 (latent %d, activations %d, weights %d bits) vs float, N = 10, %zu held-out ticks: same choice %.1f %% (float on the latent grid %.1f %%; clear-margin ticks %.1f %%); "
+  CHECK((qv.flags & kInt8LayoutFlags) == ((weight_bits == 16 ? kFlagInt16Weights : 0u) | (element_inputs ? kFlagElementInputs | kFlagNormQ15 : 0u)));
+  std::printf("%s int8 (latent %d, activations %d, weights %d bits, %s inputs, Q%d norms) vs float, N = 10, %zu held-out ticks: same choice %.1f %% (float on the latent grid %.1f %%; clear-margin ticks %.1f %%); "
               "latent relative error encode %.4f, dreams 1 step %.4f, %d steps %.4f\n",
-              wm, latent_bits, activation_bits, weight_bits, ar.ticks, 100.0 * agree, 100.0 * static_cast<double>(ar.grid_agreeing) / static_cast<double>(ar.ticks),
+              wm, latent_bits, activation_bits, weight_bits, element_inputs ? "element" : "tensor", element_inputs ? 15 : 11, ar.ticks, 100.0 * agree, 100.0 * static_cast<double>(ar.grid_agreeing) / static_cast<double>(ar.ticks),
               100.0 * static_cast<double>(ar.clear_agreeing) / static_cast<double>(ar.clear_ticks),
               ar.encode_rel_error, ar.dream_rel_error_first, ar.chunk - 1, ar.dream_rel_error_last);
   CHECK(ar.ticks > 300);
@@ -62,7 +64,11 @@ TEST_CASE("quantize: LeWM") { check_model("lewm"); }
 TEST_CASE("quantize: EB-JEPA") { check_model("ebjepa"); }
 TEST_CASE("quantize: LeWM, int16 latent and activations") { check_model("lewm", 16, 16, 0.85); }
 // The shipped variant (models/so101_pick_insert/lewm.int8.dcm, scripts/quantize_models.sh).
-TEST_CASE("quantize: LeWM, int16 latent, activations and weights") { check_model("lewm", 16, 16, 0.97, 16); }
+TEST_CASE("quantize: LeWM, int16 latent, activations and weights") { check_model("lewm", 16, 16, 0.98, 16); }
+// The layout before per-element inputs and Q15 norms (flags 0 / kFlagInt16Weights only).
+TEST_CASE("quantize: LeWM, 16 / 16 / 16 bits, per-tensor inputs and Q11 norms") {
+  check_model("lewm", 16, 16, 0.97, 16, false);
+}
 #endif
 
 TEST_CASE("quantize: refuses a model that is not a float JEPA") {

@@ -20,6 +20,7 @@ constexpr std::int32_t kMinMultiplier = 1 << 30;  // M in [2^30, 2^31)
 constexpr int kMinShift = -31;
 constexpr int kMaxShift = 30;
 constexpr int kNormFracBits = 11;  // normalised values (RMSNorm / LayerNorm) in Q11
+constexpr int kNormFracBitsFine = 15;  // ... or Q15 with kFlagNormQ15
 
 inline std::int32_t saturate_i32(std::int64_t x) {
   return x > INT32_MAX ? INT32_MAX : (x < INT32_MIN ? INT32_MIN : static_cast<std::int32_t>(x));

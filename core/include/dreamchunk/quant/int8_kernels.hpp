@@ -19,6 +19,10 @@ struct NormParams {
   // SiLU output: int8 (entries x 128, clamp 127) or int16 (entries as is, clamp 32767).
   std::int32_t lut_frac_bits = 7;
   std::int32_t out_max = 127;
+  // The normalised value's precision: 11 (Q11, n x gamma in int32) or 15 (kFlagNormQ15:
+  // Q15, n x gamma in int64 rounded back to Q11 x gamma, so the gamma multiplier is the
+  // same; the reference kernels only).
+  std::int32_t norm_frac_bits = 11;
 };
 
 // Y[r][o] = clamp(MBQM(bias[o] + sum_i W[o][i] X[r][i], requant[2o], requant[2o+1]), lo, hi)

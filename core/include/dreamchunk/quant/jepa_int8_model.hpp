@@ -106,6 +106,16 @@ class JepaQuantModel {
     pred_ln_beta_ = v.tensor_i32(TensorId::kPredLnBias);
     ok = ok && qp_ != nullptr && latent_ln_gamma_ != nullptr && latent_ln_beta_ != nullptr &&
          pred_ln_gamma_ != nullptr && pred_ln_beta_ != nullptr;
+    // Per-element inputs (kFlagElementInputs): the four tables exist exactly then (the
+    // parser checked the layout against the flag).
+    obs_offset_ = v.tensor_i32(TensorId::kQObsInOffset);
+    obs_rq_ = v.tensor_i32(TensorId::kQObsInRq);
+    act_offset_ = v.tensor_i32(TensorId::kQActInOffset);
+    act_rq_ = v.tensor_i32(TensorId::kQActInRq);
+    const bool element_inputs = (v.flags & kFlagElementInputs) != 0;
+    if (element_inputs != (obs_offset_ != nullptr && obs_rq_ != nullptr && act_offset_ != nullptr && act_rq_ != nullptr))
+      return Error::kBadLayerTable;
+    norm_frac_bits_ = (v.flags & kFlagNormQ15) != 0 ? q::kNormFracBitsFine : q::kNormFracBits;
     if (!ok) return Error::kBadLayerTable;
     enc0_.np = norm_params(kQpEnc0Eps);
     proj0_.np = norm_params(kQpProj0Eps);
@@ -130,7 +140,7 @@ class JepaQuantModel {
 
   // z = e(o): one observation to its integer latent.
   void encode(const float* obs, Latent* z) {
-    to_input(obs, obs_, qp_[kQpObsMultiplier], qp_[kQpObsShift], a_);
+    to_input(obs, obs_, qp_[kQpObsMultiplier], qp_[kQpObsShift], obs_offset_, obs_rq_, a_);
     enc0_.apply_norm_silu(a_, kW, 1, b_, kW);
     enc1_.apply(b_, kW, 1, a_, kW, -embed_max_, embed_max_);  // int16 with int16 activations
     proj0_.apply_norm_silu(a_, kW, 1, b_, kW);
@@ -141,7 +151,8 @@ class JepaQuantModel {
   // z_next[r] = f(z[r], a[r]) for r < n candidates (one dream step, batched).
   void predict(int n, const Latent* z, int ldz, const float* a, int lda, Latent* z_next, int ldn) {
     for (int r = 0; r < n; ++r)
-      to_input(a + static_cast<long>(r) * lda, act_, qp_[kQpActMultiplier], qp_[kQpActShift], a_ + r * kW);
+      to_input(a + static_cast<long>(r) * lda, act_, qp_[kQpActMultiplier], qp_[kQpActShift], act_offset_, act_rq_,
+               a_ + r * kW);
     act0_.apply_norm_silu(a_, kW, n, b_, kW);
     // [z; e_a] in a_: the action embedding after z, in its own step (the predictor's
     // weight columns for it are quantized against that step, docs/quantization.md).
@@ -174,19 +185,35 @@ class JepaQuantModel {
     const bool wide = qp_[kQpActivationBits] == 16;
     p.lut_frac_bits = wide ? 0 : 7;
     p.out_max = wide ? 32767 : 127;
+    p.norm_frac_bits = norm_frac_bits_;
     return p;
   }
 
-  // Float input -> Q16.16 (bit pattern) -> int16 step of the first layer.
-  static void to_input(const float* x, int dim, std::int32_t m, std::int32_t shift, std::int16_t* out) {
+  // Float input -> fixed point (bit pattern) -> int16 step of the first layer. Per tensor:
+  // Q16.16, one (m, shift). Per element (offset and rq non-null): Q8.24 minus the
+  // element's offset (saturating), then the element's own (multiplier, shift).
+  static void to_input(const float* x, int dim, std::int32_t m, std::int32_t shift, const std::int32_t* offset,
+                       const std::int32_t* rq, std::int16_t* out) {
     for (int i = 0; i < dim; ++i) {
-      const std::int32_t fixed = q::float_to_fixed(x[i], kQInputFracBits);
-      out[i] = static_cast<std::int16_t>(q::clamp_i32(q::multiply_by_quantized_multiplier(fixed, m, shift), -32767, 32767));
+      std::int32_t v;
+      if (offset != nullptr) {
+        const std::int32_t fixed = q::float_to_fixed(x[i], kQElementInputFracBits);
+        const std::int32_t d = q::saturate_i32(static_cast<std::int64_t>(fixed) - offset[i]);
+        v = q::multiply_by_quantized_multiplier(d, rq[2 * i], rq[2 * i + 1]);
+      } else {
+        v = q::multiply_by_quantized_multiplier(q::float_to_fixed(x[i], kQInputFracBits), m, shift);
+      }
+      out[i] = static_cast<std::int16_t>(q::clamp_i32(v, -32767, 32767));
     }
   }
 
   Int8DenseLayer enc0_, enc1_, proj0_, proj1_, act0_, act1_, pred0_, pred1_, pred2_;
   const std::int32_t* qp_ = nullptr;
+  const std::int32_t* obs_offset_ = nullptr;  // kFlagElementInputs: Q8.24 offsets and
+  const std::int32_t* obs_rq_ = nullptr;      // (multiplier, shift) per element
+  const std::int32_t* act_offset_ = nullptr;
+  const std::int32_t* act_rq_ = nullptr;
+  std::int32_t norm_frac_bits_ = q::kNormFracBits;
   const std::int16_t* latent_ln_gamma_ = nullptr;
   const std::int32_t* latent_ln_beta_ = nullptr;
   const std::int16_t* pred_ln_gamma_ = nullptr;
