@@ -292,6 +292,9 @@ Error validate_int8_jepa(const ModelView& v) {
   if (act_bits != 8 && act_bits != 16) return Error::kBadQuantParams;
   const std::int32_t latent_bits = qp[kQpLatentBits];
   if (latent_bits != 8 && latent_bits != 16) return Error::kBadQuantParams;
+  // The wide residual's int64 LayerNorm sums are exact up to this latent width.
+  if ((v.flags & kFlagWideResidual) != 0 && v.dims[kDimLatent] > static_cast<std::uint32_t>(q::kWideResidualMaxDim))
+    return Error::kBadDimensions;
   // An int16 latent is an int16 input of the predictor's first Linear.
   if (latent_bits == 16 && v.dims[kDimLatent] + v.dims[kDimActionEmbed] > 516) return Error::kBadDimensions;
   // int16 activations into int8 weights: in x 127 x 32767 must fit the int32 accumulator

@@ -78,11 +78,13 @@ void rms_norm_silu_reference(std::int16_t* X, int ldx, int n, int dim, const std
   }
 }
 
-template <class Out>
-void layer_norm_impl(const std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
+// In: int16 rows, or int32 rows of the wide residual (|x| <= 2^18, dim <= 256: the sum
+// and d = dim x - sum stay within int32, d^2 summed over dim within int64).
+template <class In, class Out>
+void layer_norm_impl(const In* X, int ldx, int n, int dim, const std::int16_t* gamma,
                      const std::int32_t* beta, const NormParams& p, Out* Y, int ldy, std::int32_t out_max) {
   for (int r = 0; r < n; ++r) {
-    const std::int16_t* x = X + static_cast<long>(r) * ldx;
+    const In* x = X + static_cast<long>(r) * ldx;
     Out* y = Y + static_cast<long>(r) * ldy;
     std::int32_t sum = 0;
     for (int i = 0; i < dim; ++i) sum += x[i];
@@ -157,7 +159,34 @@ void add_requantized_impl(std::int16_t* y, const Z* z, int dim, std::int32_t m, 
     y[i] = static_cast<std::int16_t>(clamp_i32(y[i] + r, -32767, 32767));
   }
 }
+// |p 2^2| <= 2^17 and the clamped z term <= 2^18: the int32 sum cannot overflow.
+template <class Z>
+void add_residual_wide_impl(const std::int16_t* p, const Z* z, int dim, std::int32_t m, std::int32_t shift,
+                            std::int32_t* r) {
+  for (int i = 0; i < dim; ++i) {
+    const std::int32_t zq =
+        clamp_i32(multiply_by_quantized_multiplier(z[i], m, shift), -kWideResidualMax, kWideResidualMax);
+    r[i] = clamp_i32(p[i] * (1 << kWideResidualShift) + zq, -kWideResidualMax, kWideResidualMax);
+  }
+}
 }  // namespace
+
+void add_residual_wide(const std::int16_t* p, const std::int8_t* z, int dim, std::int32_t m, std::int32_t shift,
+                       std::int32_t* r) {
+  add_residual_wide_impl(p, z, dim, m, shift, r);
+}
+void add_residual_wide(const std::int16_t* p, const std::int16_t* z, int dim, std::int32_t m, std::int32_t shift,
+                       std::int32_t* r) {
+  add_residual_wide_impl(p, z, dim, m, shift, r);
+}
+void layer_norm_wide(const std::int32_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
+                     const std::int32_t* beta, const NormParams& p, std::int8_t* Y, int ldy) {
+  layer_norm_impl(X, ldx, n, dim, gamma, beta, p, Y, ldy, 127);
+}
+void layer_norm_wide(const std::int32_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
+                     const std::int32_t* beta, const NormParams& p, std::int16_t* Y, int ldy) {
+  layer_norm_impl(X, ldx, n, dim, gamma, beta, p, Y, ldy, 32767);
+}
 
 void add_requantized_reference(std::int16_t* y, const std::int8_t* z, int dim, std::int32_t m, std::int32_t shift) {
   add_requantized_impl(y, z, dim, m, shift);

@@ -386,6 +386,10 @@ int main(int argc, char** argv) {
   int qz_norm_bits = 15;
   qz->add_option("--norm-bits", qz_norm_bits, "Normalised values in the norms: Q15 (64-bit x gamma) or Q11")
       ->capture_default_str()->check(CLI::IsMember({11, 15}));
+  std::string qz_residual = "wide";
+  qz->add_option("--residual", qz_residual,
+                 "Predictor residual pred(.) + z: wide (int32, 4x finer than pred's own step) or narrow (int16)")
+      ->capture_default_str()->check(CLI::IsMember({"wide", "narrow"}));
   int qz_diag_bits = 0;
   std::string qz_diag_layers = "all";
   qz->add_option("--diagnose-weights", qz_diag_bits,
@@ -404,6 +408,7 @@ int main(int argc, char** argv) {
     std::string error;
     qz_opt.element_inputs = qz_input_steps == "element";
     qz_opt.norm_q15 = qz_norm_bits == 15;
+    qz_opt.wide_residual = qz_residual == "wide";
     if (!dc::train::load_model_file(qz_in, &fm, &error)) fail(qz_in + ": " + error);
     if (!read_demos(qz_calib, &calib, &error)) fail(qz_calib + ": " + error);
     nlohmann::json meta = {{"quantized_from", qz_in}, {"calibration", qz_calib}, {"calibration_steps", calib.observations.size() / static_cast<std::size_t>(std::max(1, calib.obs_dim))}};
@@ -413,9 +418,10 @@ int main(int argc, char** argv) {
     FILE* f = std::fopen(qz_out.c_str(), "wb");
     if (f == nullptr || std::fwrite(bytes.data(), 1, bytes.size(), f) != bytes.size() || std::fclose(f) != 0) fail("cannot write " + qz_out);
     if (!dc::train::load_model_file(qz_out, &qm, &error)) fail(qz_out + " does not load back: " + error);
-    std::printf("%s: %zu bytes (float model %zu bytes), latent step %.6g, %zu encode + %zu dream calibration samples, %d saturated multipliers, %d coarsened weight channels\n",
+    std::printf("%s: %zu bytes (float model %zu bytes), latent step %.6g, %zu encode + %zu dream calibration samples, %d saturated multipliers, %d coarsened weight channels, %s residual\n",
                 qz_out.c_str(), bytes.size(), fm.size, rep.latent_scale, rep.encode_samples, rep.predict_samples,
-                rep.saturated_multipliers, rep.coarsened_channels);
+                rep.saturated_multipliers, rep.coarsened_channels,
+                rep.wide_residual ? "wide" : (qz_opt.wide_residual ? "narrow (the wide sum would not fit)" : "narrow"));
     if (!qz_heldout.empty()) {
       DemoSet held;
       if (!read_demos(qz_heldout, &held, &error)) fail(qz_heldout + ": " + error);

@@ -491,16 +491,25 @@ bool quantize_jepa(const ModelView& fm, const sim::DemoSet& calib, const Quantiz
   b.hidden(m.pred0, TensorId::kQPredRq0, TensorId::kQPredLut0, kQpPred0Eps, s_z, c.pred0, m.rms_eps, &s_a, m.latent,
            s_ea / s_z);
   b.hidden(m.pred1, TensorId::kQPredRq1, TensorId::kQPredLut1, kQpPred1Eps, s_a, c.pred1, m.rms_eps, &s_a);
-  b.linear(m.pred2, TensorId::kQPredRq2, s_a, s_vp);
-  b.layer_norm(m.pln_g, m.pln_b, m.latent, TensorId::kPredLnScale, kQpPredLnEps, s_vp, m.ln_eps, s_z);
-  b.set_multiplier(kQpResidualMultiplier, kQpResidualShift, s_z / s_vp);
+  // The residual: pred(.) (pred.w2's output) + z into the LayerNorm, in its int16 input
+  // step s_vp, or (wide) pred(.) in its own int16 step and the sum in int32 at a quarter of it.
+  // Wide only where the sum fits its int32 range (|r| < 2^18 steps of s_p / 4): a predictor
+  // whose output is small against z (EB-JEPA) keeps the narrow residual.
+  const double s_p_wide = step_of(c.pred_out, 32767, 1.25, pc);
+  rep.wide_residual = opt.wide_residual && s_vp * 32767.0 / (s_p_wide / (1 << q::kWideResidualShift)) < q::kWideResidualMax;
+  const double s_p = rep.wide_residual ? s_p_wide : s_vp;
+  const double s_r = rep.wide_residual ? s_p / (1 << q::kWideResidualShift) : s_vp;
+  b.linear(m.pred2, TensorId::kQPredRq2, s_a, s_p);
+  b.layer_norm(m.pln_g, m.pln_b, m.latent, TensorId::kPredLnScale, kQpPredLnEps, s_r, m.ln_eps, s_z);
+  b.set_multiplier(kQpResidualMultiplier, kQpResidualShift, s_z / s_r);
   const auto zf = static_cast<float>(s_z);
   std::uint32_t bits;
   std::memcpy(&bits, &zf, sizeof bits);
   b.qp[kQpLatentScaleBits] = static_cast<std::int32_t>(bits);
 
   const std::uint32_t layout = (opt.weight_bits == 16 ? kFlagInt16Weights : 0u) |
-                                (opt.element_inputs ? kFlagElementInputs : 0u) | (opt.norm_q15 ? kFlagNormQ15 : 0u);
+                                (opt.element_inputs ? kFlagElementInputs : 0u) | (opt.norm_q15 ? kFlagNormQ15 : 0u) |
+                                (rep.wide_residual ? kFlagWideResidual : 0u);
   const std::size_t size = model_file_size(ModelKind::kJepaInt8, fm.dims, metadata_json.size(), layout);
   file->assign(size + 16, 0);
   std::size_t written = 0;

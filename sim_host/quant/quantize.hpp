@@ -37,6 +37,10 @@ struct QuantizeOptions {
   bool element_inputs = true;
   // Norms in Q15 with a 64-bit n x gamma (kFlagNormQ15); else Q11 in 32 bits.
   bool norm_q15 = true;
+  // The predictor's output in its own int16 step and pred(.) + z in int32, 4x finer, into
+  // the LayerNorm (kFlagWideResidual) where the sum fits (2^18 of those steps); else both
+  // rounded to the LayerNorm's int16 input.
+  bool wide_residual = true;
 };
 
 struct QuantizeReport {
@@ -45,6 +49,7 @@ struct QuantizeReport {
   double latent_scale = 0.0;   // the one latent step s_z
   int saturated_multipliers = 0;  // ratios outside the representable shift range
   int coarsened_channels = 0;     // weight steps widened so that the int32 bias fits
+  bool wide_residual = false;     // kFlagWideResidual set (asked for, and the sum fits)
 };
 
 // float model view (kind 1) + demonstrations -> int8 model file bytes (kind 4).

@@ -688,10 +688,53 @@ TEST_CASE("golden: int16-weight, int16-latent dreams and selections hash the sam
   CHECK(golden_run(g_model16, g_cycle16, 16, kFlagInt16Weights) == 0x010f6497u);
 }
 
-TEST_CASE("golden: per-element inputs and Q15 norms (the shipped layout) hash the same on every target") {
+TEST_CASE("golden: per-element inputs and Q15 norms hash the same on every target") {
   const std::uint32_t h = golden_run(g_model16, g_cycle16, 16, kFlagInt16Weights | kFlagElementInputs | kFlagNormQ15);
   CHECK(h != 0x010f6497u);  // the tables and the norms' precision change the results
   CHECK(h == 0xb4325bffu);
+}
+
+TEST_CASE("golden: the shipped layout (and the wide residual) hashes the same on every target") {
+  const std::uint32_t h = golden_run(g_model16, g_cycle16, 16, kInt8LayoutFlags);
+  CHECK(h != 0xb4325bffu);
+  CHECK(h == 0x5c87f257u);
+  // int8 latent and weights with every other layout flag.
+  CHECK(golden_run(g_model, g_cycle, 8, kFlagElementInputs | kFlagNormQ15 | kFlagWideResidual) == 0x26ba7b12u);
+}
+
+TEST_CASE("wide residual: LayerNorm of int32 rows equals the int16 one on int16 values; the sum is exact") {
+  Pcg32 rng(62);
+  const int dim = 40, n = 3;
+  static std::int16_t x[n * 64], g[64], y16[n * 64], yw[n * 64];
+  static std::int32_t x32[n * 64], beta[64], r[64];
+  static std::int8_t z8[64];
+  for (int t = 0; t < 30; ++t) {
+    for (int i = 0; i < n * 64; ++i) x[i] = static_cast<std::int16_t>(random_i32(rng, -32767, 32767));
+    for (int row = 0; row < n; ++row)
+      for (int i = 0; i < dim; ++i) x32[row * 64 + i] = x[row * 64 + i];
+    for (int i = 0; i < 64; ++i) {
+      g[i] = static_cast<std::int16_t>(random_i32(rng, -32767, 32767));
+      beta[i] = random_i32(rng, -100, 100);
+    }
+    q::NormParams p;
+    p.eps = random_i32(rng, 0, 10);
+    p.gamma_multiplier = q::kMinMultiplier + static_cast<std::int32_t>(rng.next() >> 2);
+    p.gamma_shift = -12;
+    p.norm_frac_bits = t % 2 == 0 ? q::kNormFracBitsFine : q::kNormFracBits;
+    q::layer_norm_reference(x, 64, n, dim, g, beta, p, y16, 64);
+    q::layer_norm_wide(x32, 64, n, dim, g, beta, p, yw, 64);
+    for (int row = 0; row < n; ++row)
+      for (int i = 0; i < dim; ++i) REQUIRE(yw[row * 64 + i] == y16[row * 64 + i]);
+    // r = 4 p + MBQM(z, m, shift), clamped to +-2^18.
+    const std::int32_t m = q::kMinMultiplier + static_cast<std::int32_t>(rng.next() >> 2), sh = random_i32(rng, -2, 12);
+    for (int i = 0; i < 64; ++i) z8[i] = static_cast<std::int8_t>(random_i32(rng, -127, 127));
+    q::add_residual_wide(x, z8, 64, m, sh, r);
+    for (int i = 0; i < 64; ++i) {
+      const double exact = 4.0 * x[i] + z8[i] * (m / 2147483648.0) * std::ldexp(1.0, sh);
+      const double clamped = std::fmin(262144.0, std::fmax(-262144.0, exact));
+      REQUIRE(std::fabs(r[i] - clamped) <= 1.0);
+    }
+  }
 }
 
 TEST_CASE("per-element input tables: named errors, and the flags belong to kind 4") {
@@ -712,10 +755,21 @@ TEST_CASE("per-element input tables: named errors, and the flags belong to kind 
   put_i32(g_wide_file + off + 12, q::kMaxShift + 1);
   reseal(g_wide_file, n);
   CHECK(parse_model(ByteSpan{g_wide_file, n}, &v) == Error::kBadRequantShift);
-  for (std::uint32_t f : {kFlagElementInputs, kFlagNormQ15, std::uint32_t{16}}) {
+  for (std::uint32_t f : {kFlagElementInputs, kFlagNormQ15, kFlagWideResidual, std::uint32_t{32}}) {
     CHECK(write_model_raw(ModelKind::kJepa, g_view.dims, 1e-6f, 1e-5f, fill_wide, &ctx, g_wide_file, sizeof g_wide_file,
                           &n, nullptr, 0, f) == Error::kUnsupportedVersion);
   }
+  // The wide residual's int64 sums bound the latent width.
+  ModelDims wide_latent = test::small_jepa_dims();
+  wide_latent[kDimLatent] = q::kWideResidualMaxDim + 1;
+  static std::uint8_t big[256 * 1024];
+  n = test::make_int8_seeded_model(wide_latent, 77, big, sizeof big, 8);
+  REQUIRE(n > 0);
+  REQUIRE(parse_model(ByteSpan{big, n}, &g_view) == Error::kOk);
+  WideFromInt8 wide_ctx{&g_view, Pcg32(80), kFlagWideResidual};
+  REQUIRE(write_model_raw(ModelKind::kJepaInt8, g_view.dims, g_view.rms_eps, g_view.ln_eps, fill_wide, &wide_ctx,
+                          g_wide_file, sizeof g_wide_file, &n, nullptr, 0, kFlagWideResidual) == Error::kOk);
+  CHECK(parse_model(ByteSpan{g_wide_file, n}, &v) == Error::kBadDimensions);
 }
 
 TEST_CASE("int16-weight model file: named errors for the pre-shift and the flag") {

@@ -29,13 +29,16 @@ constexpr int kMaxTensors = 48;
 // input steps: every observation and action element has its own offset and step
 // (tensors q.obs_in.* and q.act_in.*, Q8.24 inputs) instead of the one per-tensor step.
 // Bit 3 (kind 4 only): the norms keep the normalised value in Q15 and multiply it by
-// gamma in 64 bits (else Q11 in 32 bits). Any other bit is refused.
+// gamma in 64 bits (else Q11 in 32 bits). Bit 4 (kind 4 only): the predictor's output
+// keeps its own int16 step and the residual pred(.) + z is summed in int32 at a 4x finer
+// step into the LayerNorm (q::add_residual_wide; latent <= 256). Any other bit is refused.
 constexpr std::uint32_t kFlagMetadata = 1u;
 constexpr std::uint32_t kFlagInt16Weights = 2u;
 constexpr std::uint32_t kFlagElementInputs = 4u;
 constexpr std::uint32_t kFlagNormQ15 = 8u;
+constexpr std::uint32_t kFlagWideResidual = 16u;
 // The layout flags of kind 4 (everything but the metadata bit).
-constexpr std::uint32_t kInt8LayoutFlags = kFlagInt16Weights | kFlagElementInputs | kFlagNormQ15;
+constexpr std::uint32_t kInt8LayoutFlags = kFlagInt16Weights | kFlagElementInputs | kFlagNormQ15 | kFlagWideResidual;
 
 enum class ModelKind : std::uint16_t {
   kJepa = 1,  // LeWM / EB-JEPA: deterministic latent, SPEC section 2

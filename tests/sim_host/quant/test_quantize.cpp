@@ -32,7 +32,8 @@ void check_model(const char* wm, int latent_bits = 8, int activation_bits = 8, d
   opt.latent_bits = latent_bits;
   opt.activation_bits = activation_bits;
   opt.weight_bits = weight_bits;
-  opt.element_inputs = opt.norm_q15 = element_inputs;
+  opt.element_inputs = opt.norm_q15 = opt.wide_residual = element_inputs;
+  INFO(error);
   REQUIRE(quant::quantize_jepa(fm.view, calib, opt, "{}", &a, &rep, &error));
   REQUIRE(quant::quantize_jepa(fm.view, calib, opt, "{}", &b, &rep, &error));
   CHECK(a == b);  // deterministic
@@ -45,7 +46,9 @@ void check_model(const char* wm, int latent_bits = 8, int activation_bits = 8, d
   quant::AgreementReport ar;
   REQUIRE(quant::measure_agreement(fm.view, qv, pm.view, held, 10, 1, &ar, &error));
   const double agree = static_cast<double>(ar.agreeing) / static_cast<double>(ar.ticks);
-  CHECK((qv.flags & kInt8LayoutFlags) == ((weight_bits == 16 ? kFlagInt16Weights : 0u) | (element_inputs ? kFlagElementInputs | kFlagNormQ15 : 0u)));
+  CHECK((qv.flags & kInt8LayoutFlags) == ((weight_bits == 16 ? kFlagInt16Weights : 0u) | (element_inputs ? kFlagElementInputs | kFlagNormQ15 : 0u) | (rep.wide_residual ? kFlagWideResidual : 0u)));
+  // The wide residual fits the LeWM (and is taken); EB-JEPA's small predictor output does not.
+  CHECK(rep.wide_residual == (element_inputs && std::string(wm) == "lewm"));
   std::printf("%s int8 (latent %d, activations %d, weights %d bits, %s inputs, Q%d norms) vs float, N = 10, %zu held-out ticks: same choice %.1f %% (float on the latent grid %.1f %%; clear-margin ticks %.1f %%); "
               "latent relative error encode %.4f, dreams 1 step %.4f, %d steps %.4f\n",
               wm, latent_bits, activation_bits, weight_bits, element_inputs ? "element" : "tensor", element_inputs ? 15 : 11, ar.ticks, 100.0 * agree, 100.0 * static_cast<double>(ar.grid_agreeing) / static_cast<double>(ar.ticks),

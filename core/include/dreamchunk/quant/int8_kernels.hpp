@@ -94,6 +94,23 @@ void add_requantized(std::int16_t* y, const std::int16_t* z, int dim, std::int32
 void add_requantized_reference(std::int16_t* y, const std::int8_t* z, int dim, std::int32_t m, std::int32_t shift);
 void add_requantized_reference(std::int16_t* y, const std::int16_t* z, int dim, std::int32_t m, std::int32_t shift);
 
+// The wide residual (kFlagWideResidual): the predictor's output p (int16 in its own step)
+// and z summed in int32 at a step 2^kWideResidualShift finer than p's:
+// r[i] = clamp(p[i] 2^kWideResidualShift + MBQM(z[i], m, shift), +-kWideResidualMax), then
+// a LayerNorm of the int32 rows (|x| <= kWideResidualMax, dim <= kWideResidualMaxDim keep
+// its int64 sums exact). Reference kernels only (a small share of the tick).
+constexpr int kWideResidualShift = 2;
+constexpr std::int32_t kWideResidualMax = 1 << 18;
+constexpr int kWideResidualMaxDim = 256;
+void add_residual_wide(const std::int16_t* p, const std::int8_t* z, int dim, std::int32_t m, std::int32_t shift,
+                       std::int32_t* r);
+void add_residual_wide(const std::int16_t* p, const std::int16_t* z, int dim, std::int32_t m, std::int32_t shift,
+                       std::int32_t* r);
+void layer_norm_wide(const std::int32_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
+                     const std::int32_t* beta, const NormParams& p, std::int8_t* Y, int ldy);
+void layer_norm_wide(const std::int32_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
+                     const std::int32_t* beta, const NormParams& p, std::int16_t* Y, int ldy);
+
 // Exact squared Euclidean distance and dot product of two int8 vectors (dim <= 65536),
 // and of two int16 vectors in int64 (dim <= 2^32).
 std::int32_t squared_distance(const std::int8_t* a, const std::int8_t* b, int dim);

@@ -116,6 +116,8 @@ class JepaQuantModel {
     if (element_inputs != (obs_offset_ != nullptr && obs_rq_ != nullptr && act_offset_ != nullptr && act_rq_ != nullptr))
       return Error::kBadLayerTable;
     norm_frac_bits_ = (v.flags & kFlagNormQ15) != 0 ? q::kNormFracBitsFine : q::kNormFracBits;
+    wide_residual_ = (v.flags & kFlagWideResidual) != 0;
+    if (wide_residual_ && 2 * latent_ > kW) return Error::kOverCapacity;  // int32 rows in a_
     if (!ok) return Error::kBadLayerTable;
     enc0_.np = norm_params(kQpEnc0Eps);
     proj0_.np = norm_params(kQpProj0Eps);
@@ -140,34 +142,40 @@ class JepaQuantModel {
 
   // z = e(o): one observation to its integer latent.
   void encode(const float* obs, Latent* z) {
-    to_input(obs, obs_, qp_[kQpObsMultiplier], qp_[kQpObsShift], obs_offset_, obs_rq_, a_);
-    enc0_.apply_norm_silu(a_, kW, 1, b_, kW);
-    enc1_.apply(b_, kW, 1, a_, kW, -embed_max_, embed_max_);  // int16 with int16 activations
-    proj0_.apply_norm_silu(a_, kW, 1, b_, kW);
-    proj1_.apply(b_, kW, 1, a_, kW, -32767, 32767);
-    q::layer_norm(a_, kW, 1, latent_, latent_ln_gamma_, latent_ln_beta_, latent_ln_, z, latent_);
+    to_input(obs, obs_, qp_[kQpObsMultiplier], qp_[kQpObsShift], obs_offset_, obs_rq_, a_.i16);
+    enc0_.apply_norm_silu(a_.i16, kW, 1, b_, kW);
+    enc1_.apply(b_, kW, 1, a_.i16, kW, -embed_max_, embed_max_);  // int16 with int16 activations
+    proj0_.apply_norm_silu(a_.i16, kW, 1, b_, kW);
+    proj1_.apply(b_, kW, 1, a_.i16, kW, -32767, 32767);
+    q::layer_norm(a_.i16, kW, 1, latent_, latent_ln_gamma_, latent_ln_beta_, latent_ln_, z, latent_);
   }
 
   // z_next[r] = f(z[r], a[r]) for r < n candidates (one dream step, batched).
   void predict(int n, const Latent* z, int ldz, const float* a, int lda, Latent* z_next, int ldn) {
     for (int r = 0; r < n; ++r)
       to_input(a + static_cast<long>(r) * lda, act_, qp_[kQpActMultiplier], qp_[kQpActShift], act_offset_, act_rq_,
-               a_ + r * kW);
-    act0_.apply_norm_silu(a_, kW, n, b_, kW);
+               a_.i16 + r * kW);
+    act0_.apply_norm_silu(a_.i16, kW, n, b_, kW);
     // [z; e_a] in a_: the action embedding after z, in its own step (the predictor's
     // weight columns for it are quantized against that step, docs/quantization.md).
     // With an int16 latent the action embedding is int16 too (one step scale for [z; e_a]).
     constexpr std::int32_t kEmbedMax = kLatentBits == 16 ? 32767 : 127;
-    act1_.apply(b_, kW, n, a_ + latent_, kW, -kEmbedMax, kEmbedMax);
+    act1_.apply(b_, kW, n, a_.i16 + latent_, kW, -kEmbedMax, kEmbedMax);
     for (int r = 0; r < n; ++r) {
       const Latent* zr = z + static_cast<long>(r) * ldz;
-      std::int16_t* row = a_ + r * kW;
+      std::int16_t* row = a_.i16 + r * kW;
       for (int i = 0; i < latent_; ++i) row[i] = zr[i];
     }
-    pred0_.apply_norm_silu(a_, kW, n, b_, kW);
-    pred1_.apply_norm_silu(b_, kW, n, a_, kW);
-    pred2_.apply(a_, kW, n, b_, kW, -32767, 32767);
+    pred0_.apply_norm_silu(a_.i16, kW, n, b_, kW);
+    pred1_.apply_norm_silu(b_, kW, n, a_.i16, kW);
+    pred2_.apply(a_.i16, kW, n, b_, kW, -32767, 32767);
     const std::int32_t rm = qp_[kQpResidualMultiplier], rs = qp_[kQpResidualShift];
+    if (wide_residual_) {  // pred(.) + z in int32 rows (kW / 2 apart) over a_, now free
+      for (int r = 0; r < n; ++r)
+        q::add_residual_wide(b_ + r * kW, z + static_cast<long>(r) * ldz, latent_, rm, rs, a_.i32 + r * (kW / 2));
+      q::layer_norm_wide(a_.i32, kW / 2, n, latent_, pred_ln_gamma_, pred_ln_beta_, pred_ln_, z_next, ldn);
+      return;
+    }
     for (int r = 0; r < n; ++r)  // pred(.) + z
       q::add_requantized(b_ + r * kW, z + static_cast<long>(r) * ldz, latent_, rm, rs);
     q::layer_norm(b_, kW, n, latent_, pred_ln_gamma_, pred_ln_beta_, pred_ln_, z_next, ldn);
@@ -214,6 +222,7 @@ class JepaQuantModel {
   const std::int32_t* act_offset_ = nullptr;
   const std::int32_t* act_rq_ = nullptr;
   std::int32_t norm_frac_bits_ = q::kNormFracBits;
+  bool wide_residual_ = false;
   const std::int16_t* latent_ln_gamma_ = nullptr;
   const std::int32_t* latent_ln_beta_ = nullptr;
   const std::int16_t* pred_ln_gamma_ = nullptr;
@@ -224,7 +233,12 @@ class JepaQuantModel {
   int obs_ = 0, act_ = 0, latent_ = 0;
   bool bound_ = false;
   // Scratch activations for a batch of candidates, rows kW int16 apart.
-  alignas(16) std::int16_t a_[kN * kW] = {};
+  // a_ also holds the wide residual's int32 rows (the active member is the last written).
+  union Scratch {
+    std::int16_t i16[kN * kW];
+    std::int32_t i32[kN * kW / 2];
+  };
+  alignas(16) Scratch a_ = {};
   alignas(16) std::int16_t b_[kN * kW] = {};
 };
 
