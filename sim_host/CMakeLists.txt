@@ -37,6 +37,7 @@ add_library(dc_sim STATIC
   run/demo.cpp
   train/export.cpp  # torch-free: model files are read by eval too
   quant/quantize.cpp
+  quant/quantize_rssm.cpp
   quant/m7_record.cpp
 )
 target_include_directories(dc_sim PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})

@@ -27,6 +27,7 @@ const char* error_name(Error e) {
     case Error::kBadRequantShift: return "bad_requant_shift";
     case Error::kBadQuantParams: return "bad_quant_params";
     case Error::kBadLut: return "bad_lut";
+    case Error::kAccumulatorOverflow: return "accumulator_overflow";
   }
   return "unknown_error";
 }

@@ -62,11 +62,15 @@ struct Specs {
     add(rq, out_dim, wide_weights ? 3 : 2, DType::kI32);
   }
   void q_dense_norm(TensorId w, TensorId rq, TensorId lut, std::uint32_t out_dim, std::uint32_t in_dim) {
+    q_dense_norm_no_table(w, rq, out_dim, in_dim);
+    add(lut, static_cast<std::uint32_t>(q::kSiluLutSize), 1, DType::kI16);
+  }
+  // The same without its own table (kind 5 keeps every table in one tensor).
+  void q_dense_norm_no_table(TensorId w, TensorId rq, std::uint32_t out_dim, std::uint32_t in_dim) {
     add(w, out_dim, in_dim, wide_weights ? DType::kI16 : DType::kI8);
     add(static_cast<TensorId>(static_cast<int>(w) + 1), out_dim, 1, DType::kI32);
     add(static_cast<TensorId>(static_cast<int>(w) + 2), out_dim, 1, DType::kI16);
     add(rq, out_dim, wide_weights ? 3 : 2, DType::kI32);
-    add(lut, static_cast<std::uint32_t>(q::kSiluLutSize), 1, DType::kI16);
   }
   // Linear(in -> out) followed by RMSNorm(out): weight, bias, norm scale.
   void dense_norm(TensorId w, std::uint32_t out_dim, std::uint32_t in_dim) {
@@ -110,6 +114,8 @@ const char* tensor_name(TensorId id) {
       "pol.w3", "pol.b3",
       "q.params", "enc.rq0", "enc.lut0", "enc.rq1", "proj.rq0", "proj.lut0", "proj.rq1",
       "act.rq0", "act.lut0", "act.rq1", "pred.rq0", "pred.lut0", "pred.rq1", "pred.lut1", "pred.rq2",
+      "rssm.luts", "gru.in_h.rq", "gru.in_z.rq", "gru.in_a.rq", "gru.block.rq", "gru.gate.rq",
+      "prior.rq0", "prior.rq1", "prior.rq2", "post.rq0", "post.rq1",
   };
   static_assert(sizeof kNames / sizeof kNames[0] == static_cast<int>(TensorId::kTensorIdEnd),
                 "one name per tensor id");
@@ -130,7 +136,8 @@ std::size_t dtype_size(DType t) {
 int expected_tensors(ModelKind kind, const ModelDims& d, TensorSpec* out, Error* err, std::uint32_t flags) {
   Specs s{out};
   *err = Error::kOk;
-  if ((flags & ~kFlagInt16Weights) != 0 || ((flags & kFlagInt16Weights) != 0 && kind != ModelKind::kJepaInt8)) {
+  if ((flags & ~kFlagInt16Weights) != 0 ||
+      ((flags & kFlagInt16Weights) != 0 && kind != ModelKind::kJepaInt8 && kind != ModelKind::kRssmInt8)) {
     *err = Error::kUnsupportedVersion;
     return -1;
   }
@@ -188,6 +195,38 @@ int expected_tensors(ModelKind kind, const ModelDims& d, TensorSpec* out, Error*
     s.dense(TensorId::kPredW2, Z, PH);
     s.add(TensorId::kPredLnScale, Z);
     s.add(TensorId::kPredLnBias, Z);
+    return s.n;
+  }
+  if (kind == ModelKind::kRssmInt8) {
+    static const int kUsed[] = {kDimObs, kDimAction, kDimHidden, kDimEmbed,
+                                kDimDeter, kDimStochCats, kDimStochClasses, kDimBlocks};
+    // Norm widths <= 1024 keep Q11 x gamma in int32; the int32 accumulators of int8
+    // weights are bounded per channel after the layout (validate_int8_rssm).
+    bool ok = only_slots_used(d, kUsed, 8) && d[kDimDeter] % d[kDimBlocks] == 0 && d[kDimStochClasses] <= 255;
+    for (int i : kUsed) ok = ok && d[i] <= 1024;
+    if (!ok) {
+      *err = Error::kBadDimensions;
+      return -1;
+    }
+    const std::uint32_t O = d[kDimObs], A = d[kDimAction], H = d[kDimHidden], E = d[kDimEmbed],
+                        D = d[kDimDeter], S = d[kDimStochCats] * d[kDimStochClasses],
+                        BW = D / d[kDimBlocks];
+    s.add(TensorId::kQParams, kRqpCount, 1, DType::kI32);
+    s.add(TensorId::kQRssmLuts, kRssmLutCount, static_cast<std::uint32_t>(q::kSiluLutSize), DType::kI16);
+    s.q_dense_norm_no_table(TensorId::kEncW0, TensorId::kQEncRq0, H, O);
+    s.q_dense(TensorId::kEncW1, TensorId::kQEncRq1, E, H);
+    s.add(TensorId::kEmbedLnScale, E, 1, DType::kI16);
+    s.add(TensorId::kEmbedLnBias, E, 1, DType::kI32);
+    s.q_dense_norm_no_table(TensorId::kInHW, TensorId::kQInHRq, H, D);
+    s.q_dense_norm_no_table(TensorId::kInZW, TensorId::kQInZRq, H, S);
+    s.q_dense_norm_no_table(TensorId::kInAW, TensorId::kQInARq, H, A);
+    s.q_dense_norm_no_table(TensorId::kBlockW, TensorId::kQBlockRq, D, 3 * H + BW);
+    s.q_dense(TensorId::kGateW, TensorId::kQGateRq, 3 * D, BW);
+    s.q_dense_norm_no_table(TensorId::kPriorW0, TensorId::kQPriorRq0, H, D);
+    s.q_dense_norm_no_table(TensorId::kPriorW1, TensorId::kQPriorRq1, H, H);
+    s.q_dense(TensorId::kPriorW2, TensorId::kQPriorRq2, S, H);
+    s.q_dense_norm_no_table(TensorId::kPostW0, TensorId::kQPostRq0, H, D + E);
+    s.q_dense(TensorId::kPostW1, TensorId::kQPostRq1, S, H);
     return s.n;
   }
   if (kind == ModelKind::kRssm) {
@@ -265,6 +304,35 @@ const std::uint8_t* typed_tensor(const ModelView& v, TensorId id, DType t) {
   return nullptr;
 }
 
+// Every (multiplier, shift[, pre-shift]) row of a requantization tensor in range.
+Error check_requant_rows(const TensorSpec& s, const std::uint8_t* bytes) {
+  std::int32_t m, sh, pre = 0;
+  const std::size_t row = 4 * static_cast<std::size_t>(s.cols);
+  for (std::uint32_t o = 0; o < s.rows; ++o) {
+    std::memcpy(&m, bytes + row * o, 4);
+    std::memcpy(&sh, bytes + row * o + 4, 4);
+    if (s.cols == 3) std::memcpy(&pre, bytes + row * o + 8, 4);
+    if (m < q::kMinMultiplier) return Error::kBadRequantMultiplier;
+    if (sh < q::kMinShift || sh > q::kMaxShift) return Error::kBadRequantShift;
+    if (pre < 0 || pre > q::kMaxPreShift) return Error::kBadRequantShift;
+  }
+  return Error::kOk;
+}
+
+// int8 activations: SiLU entries are outputs in int8 steps x 128, |entry| <= 127 x 128;
+// int16 activations: int16 steps, |entry| <= 32767.
+std::int32_t silu_limit(std::int32_t act_bits) { return act_bits == 8 ? 127 * 128 : 32767; }
+
+// Every entry of one 257-entry table in [lo, hi].
+Error check_table(const std::uint8_t* bytes, std::int32_t lo, std::int32_t hi) {
+  std::int16_t e;
+  for (int j = 0; j < q::kSiluLutSize; ++j) {
+    std::memcpy(&e, bytes + 2 * j, 2);
+    if (e > hi || e < lo) return Error::kBadLut;
+  }
+  return Error::kOk;
+}
+
 // The values of an int8 JEPA's quantization tensors (the layout is checked already).
 Error validate_int8_jepa(const ModelView& v) {
   const std::int32_t* qp = v.tensor_i32(TensorId::kQParams);
@@ -303,27 +371,91 @@ Error validate_int8_jepa(const ModelView& v) {
     const char* name = tensor_name(s.id);
     const bool is_rq = std::strstr(name, ".rq") != nullptr, is_lut = std::strstr(name, ".lut") != nullptr;
     if (is_rq) {
-      std::int32_t m, sh, pre = 0;
-      const std::size_t row = 4 * static_cast<std::size_t>(s.cols);
-      for (std::uint32_t o = 0; o < s.rows; ++o) {
-        std::memcpy(&m, v.bytes[i] + row * o, 4);
-        std::memcpy(&sh, v.bytes[i] + row * o + 4, 4);
-        if (s.cols == 3) std::memcpy(&pre, v.bytes[i] + row * o + 8, 4);
-        if (m < q::kMinMultiplier) return Error::kBadRequantMultiplier;
-        if (sh < q::kMinShift || sh > q::kMaxShift) return Error::kBadRequantShift;
-        if (pre < 0 || pre > q::kMaxPreShift) return Error::kBadRequantShift;
-      }
+      const Error e = check_requant_rows(s, v.bytes[i]);
+      if (e != Error::kOk) return e;
     }
     if (is_lut) {
-      // int8 activations: entries are SiLU outputs in int8 steps x 128, |entry| <= 127 x 128;
-      // int16 activations: int16 steps, |entry| <= 32767.
-      const std::int32_t limit = act_bits == 8 ? 127 * 128 : 32767;
-      std::int16_t e;
-      for (std::uint32_t j = 0; j < s.rows; ++j) {
-        std::memcpy(&e, v.bytes[i] + 2 * j, 2);
-        if (e > limit || e < -limit) return Error::kBadLut;
-      }
+      const Error e = check_table(v.bytes[i], -silu_limit(act_bits), silu_limit(act_bits));
+      if (e != Error::kOk) return e;
     }
+  }
+  return Error::kOk;
+}
+
+// The int32 accumulator of an int8-weight Linear cannot overflow: per output channel,
+// |bias| + sum_i |w_i| max|x_i| <= 2^31 - 1, the inputs' bounds given per column segment
+// (the last segment covers the remaining columns; every partial sum of every twin is
+// bounded by the same figure).
+struct InputSegment {
+  std::uint32_t cols;
+  std::int32_t max_abs;
+};
+Error check_accumulator(const ModelView& v, TensorId weight, const InputSegment* segs, int n_segs) {
+  const TensorSpec* s = v.spec(weight);
+  const std::int8_t* w = v.tensor_i8(weight);
+  const std::int32_t* b = v.tensor_i32(static_cast<TensorId>(static_cast<int>(weight) + 1));
+  if (s == nullptr || w == nullptr || b == nullptr) return Error::kOk;  // int16 weights: int64 accumulator
+  for (std::uint32_t o = 0; o < s->rows; ++o) {
+    std::int64_t bound = b[o] < 0 ? -static_cast<std::int64_t>(b[o]) : b[o];
+    int g = 0;
+    std::uint32_t seg_end = segs[0].cols;
+    for (std::uint32_t col = 0; col < s->cols; ++col) {
+      if (col == seg_end && g + 1 < n_segs) seg_end += segs[++g].cols;
+      const std::int32_t wi = w[static_cast<std::size_t>(o) * s->cols + col];
+      bound += static_cast<std::int64_t>(wi < 0 ? -wi : wi) * segs[g].max_abs;
+    }
+    if (bound > INT32_MAX) return Error::kAccumulatorOverflow;
+  }
+  return Error::kOk;
+}
+
+// The values of an int8 RSSM's quantization tensors (kind 5; the layout is checked).
+Error validate_int8_rssm(const ModelView& v) {
+  const std::int32_t* qp = v.tensor_i32(TensorId::kQParams);
+  for (int slot = kRqpObsMultiplier; slot <= kRqpResetShift;) {
+    // Norm triples (eps, M, shift) from kRqpEnc0Eps to the embedding LayerNorm, pairs around them.
+    const bool norm = slot >= kRqpEnc0Eps && slot <= kRqpEmbedLnEps;
+    if (norm && qp[slot] < 0) return Error::kBadQuantParams;
+    const int m = norm ? slot + 1 : slot;
+    if (qp[m] < q::kMinMultiplier) return Error::kBadRequantMultiplier;
+    if (qp[m + 1] < q::kMinShift || qp[m + 1] > q::kMaxShift) return Error::kBadRequantShift;
+    slot = m + 2;
+  }
+  const std::int32_t act_bits = qp[kRqpActivationBits];
+  if (act_bits != 8 && act_bits != 16) return Error::kBadQuantParams;
+  for (int i = 0; i < v.tensor_count; ++i) {
+    if (std::strstr(tensor_name(v.specs[i].id), ".rq") == nullptr) continue;
+    const Error e = check_requant_rows(v.specs[i], v.bytes[i]);
+    if (e != Error::kOk) return e;
+  }
+  // SiLU tables as kind 4's; sigmoid entries in [0, 32767] (Q15), tanh in +-32767.
+  const std::uint8_t* luts = reinterpret_cast<const std::uint8_t*>(v.tensor_i16(TensorId::kQRssmLuts));
+  for (int t = 0; t < kRssmLutCount; ++t) {
+    const bool sigmoid = t == kLutResetSigmoid || t == kLutUpdateSigmoid;
+    const std::int32_t hi = t >= kLutResetSigmoid ? 32767 : silu_limit(act_bits);
+    const std::int32_t lo = sigmoid ? 0 : (t == kLutCandidateTanh ? -32767 : -hi);
+    const Error e = check_table(luts + 2 * static_cast<std::size_t>(q::kSiluLutSize) * t, lo, hi);
+    if (e != Error::kOk) return e;
+  }
+  const ModelDims& d = v.dims;
+  const std::int32_t a = act_bits == 16 ? 32767 : 127, x16 = 32767;  // activations, int16 inputs
+  const std::uint32_t H = d[kDimHidden], D = d[kDimDeter], BW = D / d[kDimBlocks];
+  const InputSegment activations[] = {{H, a}}, int16_inputs[] = {{1, x16}}, block[] = {{3 * H, a}, {BW, x16}};
+  struct Layer {
+    TensorId w;
+    const InputSegment* segs;
+    int n;
+  };
+  // Observation, action, h, z and [h; embed] are int16 inputs; block g sees [x; h_g].
+  const Layer layers[] = {{TensorId::kEncW0, int16_inputs, 1},  {TensorId::kEncW1, activations, 1},
+                          {TensorId::kInHW, int16_inputs, 1},   {TensorId::kInZW, int16_inputs, 1},
+                          {TensorId::kInAW, int16_inputs, 1},   {TensorId::kBlockW, block, 2},
+                          {TensorId::kGateW, activations, 1},   {TensorId::kPriorW0, int16_inputs, 1},
+                          {TensorId::kPriorW1, activations, 1}, {TensorId::kPriorW2, activations, 1},
+                          {TensorId::kPostW0, int16_inputs, 1}, {TensorId::kPostW1, activations, 1}};
+  for (const Layer& l : layers) {
+    const Error e = check_accumulator(v, l.w, l.segs, l.n);
+    if (e != Error::kOk) return e;
   }
   return Error::kOk;
 }
@@ -347,7 +479,7 @@ Error parse_model(ByteSpan file, ModelView* out) {
   if (get_u16(p + kOffVersion) != kModelVersion) return Error::kUnsupportedVersion;
   const auto kind = static_cast<ModelKind>(get_u16(p + kOffKind));
   if (kind != ModelKind::kJepa && kind != ModelKind::kRssm && kind != ModelKind::kFlowPolicy &&
-      kind != ModelKind::kJepaInt8)
+      kind != ModelKind::kJepaInt8 && kind != ModelKind::kRssmInt8)
     return Error::kUnknownModelKind;
   const std::uint32_t file_size = get_u32(p + kOffFileSize);
   const std::uint32_t count = get_u32(p + kOffTensorCount);
@@ -409,6 +541,10 @@ Error parse_model(ByteSpan file, ModelView* out) {
     const Error q = validate_int8_jepa(v);
     if (q != Error::kOk) return q;
   }
+  if (kind == ModelKind::kRssmInt8) {
+    const Error q = validate_int8_rssm(v);
+    if (q != Error::kOk) return q;
+  }
   *out = v;
   return Error::kOk;
 }
@@ -439,7 +575,7 @@ void float_fill(void* ctx, const TensorSpec& spec, void* dst) {
 Error write_model(ModelKind kind, const ModelDims& dims, float rms_eps, float ln_eps,
                   TensorFill fill, void* ctx, std::uint8_t* out, std::size_t capacity,
                   std::size_t* written, const char* metadata, std::size_t metadata_size) {
-  if (kind == ModelKind::kJepaInt8) return Error::kWrongModelKind;  // integer tensors: write_model_raw
+  if (kind == ModelKind::kJepaInt8 || kind == ModelKind::kRssmInt8) return Error::kWrongModelKind;  // integer tensors: write_model_raw
   FloatFill f{fill, ctx};
   return write_model_raw(kind, dims, rms_eps, ln_eps, float_fill, &f, out, capacity, written, metadata,
                          metadata_size);

@@ -50,6 +50,22 @@ std::int32_t silu_lut(std::int32_t t, const std::int16_t* lut, std::int32_t frac
   return clamp_i32(rounding_divide_by_pot(v, 8 + frac_bits), -out_max, out_max);
 }
 
+void gru_update_reference(const std::int16_t* gates, int blocks, int block, const std::int16_t* h,
+                          const GruTables& t, std::int16_t* h_next) {
+  for (int g = 0; g < blocks; ++g) {
+    const std::int16_t* gr = gates + 3 * block * g;
+    for (int j = 0; j < block; ++j) {
+      const int i = g * block + j;
+      const std::int32_t r = sigmoid_lut(gr[j], t.reset);
+      const std::int32_t rc = clamp_i32(multiply_by_quantized_multiplier(r * gr[block + j], t.reset_multiplier, t.reset_shift),
+                                        -32767, 32767);
+      const std::int32_t c = tanh_lut(rc, t.candidate);
+      const std::int32_t u = sigmoid_lut(gr[2 * block + j], t.update);
+      h_next[i] = static_cast<std::int16_t>(h[i] + rounding_divide_by_pot(u * (c - h[i]), 15));
+    }
+  }
+}
+
 void rms_norm_silu_reference(std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
                              const NormParams& p, const std::int16_t* lut) {
   for (int r = 0; r < n; ++r) {

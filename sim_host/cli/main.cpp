@@ -2,7 +2,7 @@
 //   dreamchunk tasks                       list the simulated tasks
 //   dreamchunk sim --task T --policy P ... run episodes, report success (--json)
 //   dreamchunk collect --task T ...        record expert demonstrations
-//   dreamchunk quantize --in F --calib D --out Q   int8 world model (docs/quantization.md)
+//   dreamchunk quantize --in F --calib D --out Q   integer world model, JEPA or RSSM (docs/quantization.md)
 //   dreamchunk m7-record --int8 Q --demos D --out R  recording for the Cortex-M7 tick image
 #include <algorithm>
 #include <atomic>
@@ -343,9 +343,9 @@ int main(int argc, char** argv) {
       std::fprintf(stderr, "dreamchunk info: %s\n", error.c_str());
       throw CLI::RuntimeError(1);
     }
-    const char* kinds[] = {"?", "jepa", "rssm", "flow_policy", "jepa_int8"};
+    const char* kinds[] = {"?", "jepa", "rssm", "flow_policy", "jepa_int8", "rssm_int8"};
     const auto k = static_cast<int>(m.view.kind);
-    std::printf("%s: %zu bytes, kind %s, %d tensors, CRC ok\n", info_file.c_str(), m.size, k >= 1 && k <= 4 ? kinds[k] : "?",
+    std::printf("%s: %zu bytes, kind %s, %d tensors, CRC ok\n", info_file.c_str(), m.size, k >= 1 && k <= 5 ? kinds[k] : "?",
                 m.view.tensor_count);
     const char* dims[] = {"obs", "action", "hidden", "embed", "latent", "action_hidden", "action_embed", "pred_hidden",
                           "deter", "stoch_cats", "stoch_classes", "blocks", "chunk", "time_features", "relative", ""};
@@ -357,14 +357,14 @@ int main(int argc, char** argv) {
   });
 
   // quantize
-  CLI::App* qz = app.add_subcommand("quantize", "Quantize a float JEPA world model to int8, calibrated on demonstrations");
+  CLI::App* qz = app.add_subcommand("quantize", "Quantize a float JEPA or RSSM world model to integers, calibrated on demonstrations");
   std::string qz_in, qz_calib, qz_out, qz_heldout;
   std::string qz_policy;  // default: policy.dcm next to --in (the model's own task)
   int qz_candidates = 10;
   dc::quant::QuantizeOptions qz_opt;
-  qz->add_option("--in", qz_in, "Float JEPA model file (kind 1)")->required();
+  qz->add_option("--in", qz_in, "Float JEPA (kind 1) or RSSM (kind 2) model file")->required();
   qz->add_option("--calib", qz_calib, "Calibration demonstrations (dreamchunk collect)")->required();
-  qz->add_option("--out", qz_out, "int8 model file to write (kind 4)")->required();
+  qz->add_option("--out", qz_out, "Integer model file to write (kind 4 from a JEPA, kind 5 from an RSSM)")->required();
   qz->add_option("--heldout", qz_heldout, "Held-out demonstrations: measure float vs int8 selection agreement");
   qz->add_option("--policy", qz_policy,
                  "Flow policy that samples the candidates of the agreement check (default: policy.dcm next to --in)");
@@ -400,7 +400,11 @@ int main(int argc, char** argv) {
     nlohmann::json meta = {{"quantized_from", qz_in}, {"calibration", qz_calib}, {"calibration_steps", calib.observations.size() / static_cast<std::size_t>(std::max(1, calib.obs_dim))}};
     std::vector<std::uint8_t> bytes;
     dc::quant::QuantizeReport rep;
-    if (!dc::quant::quantize_jepa(fm.view, calib, qz_opt, meta.dump(), &bytes, &rep, &error)) fail(error);
+    // The input file's kind decides: a float RSSM (kind 2) becomes kind 5, a JEPA kind 4.
+    const bool rssm = fm.view.kind == dc::ModelKind::kRssm;
+    if (rssm ? !dc::quant::quantize_rssm(fm.view, calib, qz_opt, meta.dump(), &bytes, &rep, &error)
+             : !dc::quant::quantize_jepa(fm.view, calib, qz_opt, meta.dump(), &bytes, &rep, &error))
+      fail(error);
     FILE* f = std::fopen(qz_out.c_str(), "wb");
     if (f == nullptr || std::fwrite(bytes.data(), 1, bytes.size(), f) != bytes.size() || std::fclose(f) != 0) fail("cannot write " + qz_out);
     if (!dc::train::load_model_file(qz_out, &qm, &error)) fail(qz_out + " does not load back: " + error);
@@ -425,6 +429,7 @@ int main(int argc, char** argv) {
                   100.0 * static_cast<double>(ar.clear_agreeing) / static_cast<double>(std::max<std::size_t>(ar.clear_ticks, 1)),
                   ar.encode_rel_error, ar.dream_rel_error, ar.dream_rel_error_first, ar.chunk - 1, ar.dream_rel_error_last);
       std::printf("%s", dc::quant::gap_histogram(ar).c_str());
+      if (qz_diag_bits != 0 && rssm) fail("--diagnose-weights is for JEPA models only");
       if (qz_diag_bits != 0) {
         std::vector<std::uint8_t> rounded;
         dc::ModelView rv;

@@ -14,75 +14,16 @@
 #include "dreamchunk/quant/fixed_point.hpp"
 #include "dreamchunk/quant/int8_kernels.hpp"
 #include "dreamchunk/quant/jepa_int8_model.hpp"
+#include "dreamchunk/quant/rssm_int8_model.hpp"
+#include "dreamchunk/rssm_model.hpp"
 #include "policy/flow_policy.hpp"
+#include "quant/quant_builder.hpp"
 
 namespace dc {
 namespace quant {
 namespace {
 
-using Vec = std::vector<double>;
-
-// A float Linear (+ RMSNorm) of the source file, in double.
-struct FLayer {
-  const float* w = nullptr;
-  const float* b = nullptr;
-  const float* g = nullptr;
-  int out = 0, in = 0;
-  TensorId id{};
-  void bind(const ModelView& v, TensorId weight, bool norm) {
-    id = weight;
-    w = v.tensor(weight);
-    b = v.tensor(static_cast<TensorId>(static_cast<int>(weight) + 1));
-    g = norm ? v.tensor(static_cast<TensorId>(static_cast<int>(weight) + 2)) : nullptr;
-    const TensorSpec* s = v.spec(weight);
-    out = static_cast<int>(s->rows);
-    in = static_cast<int>(s->cols);
-  }
-  Vec linear(const Vec& x) const {
-    Vec y(static_cast<std::size_t>(out));
-    for (int o = 0; o < out; ++o) {
-      double acc = b[o];
-      for (int i = 0; i < in; ++i) acc += static_cast<double>(w[o * in + i]) * x[static_cast<std::size_t>(i)];
-      y[static_cast<std::size_t>(o)] = acc;
-    }
-    return y;
-  }
-};
-
-double silu(double x) { return x / (1.0 + std::exp(-x)); }
-
-// Largest |value| seen per quantization domain, and a histogram of |value| (64 bins per
-// octave from 2^-40) for percentile calibration.
-struct Range {
-  static constexpr int kPerOctave = 64, kLowOctave = -40, kBins = 64 * 64;
-  double max_abs = 0.0;
-  std::vector<std::uint64_t> hist = std::vector<std::uint64_t>(kBins, 0);
-  std::uint64_t count = 0;
-  void see(const Vec& v) {
-    for (double x : v) {
-      const double a = std::fabs(x);
-      max_abs = std::max(max_abs, a);
-      const int bin = a > 0 ? static_cast<int>(std::floor((std::log2(a) - kLowOctave) * kPerOctave)) : 0;
-      ++hist[static_cast<std::size_t>(std::clamp(bin, 0, kBins - 1))];
-      ++count;
-    }
-  }
-  // The upper edge of the bin holding the p-th percentile of |value| (p = 100: the max).
-  double percentile(double p) const {
-    if (p >= 100.0 || count == 0) return max_abs;
-    const auto target = static_cast<std::uint64_t>(std::ceil(p / 100.0 * static_cast<double>(count)));
-    std::uint64_t seen = 0;
-    for (int b = 0; b < kBins; ++b) {
-      seen += hist[static_cast<std::size_t>(b)];
-      if (seen >= target) return std::min(max_abs, std::exp2(static_cast<double>(b + 1) / kPerOctave + kLowOctave));
-    }
-    return max_abs;
-  }
-};
-
-struct HiddenStats {
-  Range h, t, a;  // pre-norm, post-norm x gamma (SiLU input), SiLU output
-};
+using namespace detail;
 
 // The float network in double, recording ranges when `stats` is set.
 struct FloatJepa {
@@ -112,36 +53,9 @@ struct FloatJepa {
     latent = static_cast<int>(v.dims[kDimLatent]);
   }
 
-  Vec hidden(const FLayer& l, const Vec& x, HiddenStats* s) const {
-    Vec h = l.linear(x);
-    double ss = 0;
-    for (double e : h) ss += e * e;
-    const double inv = 1.0 / std::sqrt(ss / static_cast<double>(h.size()) + rms_eps);
-    Vec t(h.size()), a(h.size());
-    for (std::size_t i = 0; i < h.size(); ++i) {
-      t[i] = h[i] * inv * l.g[i];
-      a[i] = silu(t[i]);
-    }
-    if (s != nullptr) {
-      s->h.see(h);
-      s->t.see(t);
-      s->a.see(a);
-    }
-    return a;
-  }
+  Vec hidden(const FLayer& l, const Vec& x, HiddenStats* s) const { return norm_silu(l.linear(x), l.g, rms_eps, s); }
 
-  Vec layer_norm(const Vec& x, const float* g, const float* b) const {
-    double mean = 0;
-    for (double e : x) mean += e;
-    mean /= static_cast<double>(x.size());
-    double var = 0;
-    for (double e : x) var += (e - mean) * (e - mean);
-    var /= static_cast<double>(x.size());
-    const double inv = 1.0 / std::sqrt(var + ln_eps);
-    Vec y(x.size());
-    for (std::size_t i = 0; i < x.size(); ++i) y[i] = (x[i] - mean) * inv * g[i] + b[i];
-    return y;
-  }
+  Vec layer_norm(const Vec& x, const float* g, const float* b) const { return detail::layer_norm(x, g, b, ln_eps); }
 };
 
 struct Calibration {
@@ -178,153 +92,6 @@ Vec predict(const FloatJepa& m, const Vec& z, const float* a, Calibration* c) {
   return zn;
 }
 
-// real ratio -> (M, shift) for q::multiply_by_quantized_multiplier.
-std::pair<std::int32_t, std::int32_t> quantize_multiplier(double r, int* saturated) {
-  if (!(r > 0.0)) r = std::ldexp(1.0, -40);
-  int e = 0;
-  const double f = std::frexp(r, &e);  // r = f 2^e, f in [0.5, 1)
-  auto m = static_cast<std::int64_t>(std::llround(f * 2147483648.0));
-  if (m == (std::int64_t{1} << 31)) {
-    m >>= 1;
-    ++e;
-  }
-  if (e < q::kMinShift || e > q::kMaxShift) {
-    ++*saturated;
-    e = std::clamp(e, q::kMinShift, q::kMaxShift);
-  }
-  return {static_cast<std::int32_t>(m), e};
-}
-
-template <class T>
-std::vector<std::uint8_t> bytes_of(const std::vector<T>& v) {
-  std::vector<std::uint8_t> b(v.size() * sizeof(T));
-  if (!b.empty()) std::memcpy(b.data(), v.data(), b.size());
-  return b;
-}
-
-std::int32_t round_i32(double x) {
-  return static_cast<std::int32_t>(std::clamp(std::llround(x), static_cast<long long>(INT32_MIN) + 1,
-                                              static_cast<long long>(INT32_MAX)));
-}
-
-// Step of an int8 or int16 domain from its calibrated range: its maximum, or the
-// percentile given (activation domains only; values beyond it saturate).
-double step_of(const Range& r, int qmax, double headroom, double percentile = 100.0) {
-  return std::max(r.percentile(percentile), 1e-6) * headroom / qmax;
-}
-
-struct Builder {
-  std::map<TensorId, std::vector<std::uint8_t>> tensors;
-  std::vector<std::int32_t> qp = std::vector<std::int32_t>(kQParamCount, 0);
-  int saturated = 0;
-  int activation_bits = 8;
-  int weight_bits = 8;
-  int coarsened_channels = 0;
-  double percentile = 100.0;
-
-  void set_multiplier(int slot_m, int slot_shift, double r) {
-    const auto ms = quantize_multiplier(r, &saturated);
-    qp[static_cast<std::size_t>(slot_m)] = ms.first;
-    qp[static_cast<std::size_t>(slot_shift)] = ms.second;
-  }
-
-  // Linear from input step s_in to output step s_out; columns >= split scaled by
-  // column_ratio (the predictor's action-embedding columns, see docs/quantization.md).
-  void linear(const FLayer& l, TensorId rq_id, double s_in, double s_out, int split = -1, double column_ratio = 1.0) {
-    std::vector<std::int8_t> w(static_cast<std::size_t>(l.out) * l.in);
-    std::vector<std::int32_t> b(static_cast<std::size_t>(l.out)), rq(static_cast<std::size_t>(l.out) * 2);
-    const bool wide = weight_bits == 16;
-    const int w_max = wide ? 32767 : 127;
-    const std::size_t cols = wide ? 3 : 2;
-    std::vector<std::int16_t> w16(wide ? w.size() : 0);
-    rq.resize(static_cast<std::size_t>(l.out) * cols);
-    for (int o = 0; o < l.out; ++o) {
-      auto eff = [&](int i) {
-        const double x = l.w[o * l.in + i];
-        return split >= 0 && i >= split ? x * column_ratio : x;
-      };
-      double mx = 0;
-      for (int i = 0; i < l.in; ++i) mx = std::max(mx, std::fabs(eff(i)));
-      double s_w = mx > 0 ? mx / w_max : 1.0;
-      // The bias is int32 in accumulator steps s_in s_w: a coarser weight step where a
-      // fine one would overflow it (int16 weights only, in practice).
-      const double b_limit = std::ldexp(1.0, 30);
-      if (std::fabs(l.b[o]) / (s_in * s_w) > b_limit) {
-        s_w = std::fabs(l.b[o]) / (s_in * b_limit);
-        ++coarsened_channels;
-      }
-      double bound = 0;  // worst |accumulator| with every input at +-32767
-      for (int i = 0; i < l.in; ++i) {
-        const long qw = std::clamp<long>(std::lround(eff(i) / s_w), -w_max, w_max);
-        if (wide)
-          w16[static_cast<std::size_t>(o) * l.in + i] = static_cast<std::int16_t>(qw);
-        else
-          w[static_cast<std::size_t>(o) * l.in + i] = static_cast<std::int8_t>(qw);
-        bound += 32767.0 * static_cast<double>(std::labs(qw));
-      }
-      b[static_cast<std::size_t>(o)] = round_i32(l.b[o] / (s_in * s_w));
-      bound += std::fabs(static_cast<double>(b[static_cast<std::size_t>(o)]));
-      int pre = 0;  // int16 weights: int64 accumulator / 2^pre fits int32
-      while (wide && bound / std::ldexp(1.0, pre) >= 2147483647.0 - 1.0) ++pre;
-      const auto ms = quantize_multiplier(s_in * s_w * std::ldexp(1.0, pre) / s_out, &saturated);
-      rq[cols * static_cast<std::size_t>(o)] = ms.first;
-      rq[cols * static_cast<std::size_t>(o) + 1] = ms.second;
-      if (wide) rq[cols * static_cast<std::size_t>(o) + 2] = pre;
-    }
-    tensors[l.id] = wide ? bytes_of(w16) : bytes_of(w);
-    tensors[static_cast<TensorId>(static_cast<int>(l.id) + 1)] = bytes_of(b);
-    tensors[rq_id] = bytes_of(rq);
-  }
-
-  // gamma (int16, per-tensor step) and the norm's constants: eps in the squared input
-  // domain (times dim^2 for LayerNorm), gamma multiplier Q11 x gamma -> output step.
-  double gamma(const float* g, int dim, TensorId id) {
-    double mx = 0;
-    for (int i = 0; i < dim; ++i) mx = std::max(mx, std::fabs(static_cast<double>(g[i])));
-    const double s_g = mx > 0 ? mx / 32767.0 : 1.0;
-    std::vector<std::int16_t> gq(static_cast<std::size_t>(dim));
-    for (int i = 0; i < dim; ++i) gq[static_cast<std::size_t>(i)] = static_cast<std::int16_t>(std::lround(g[i] / s_g));
-    tensors[id] = bytes_of(gq);
-    return s_g;
-  }
-
-  void hidden(const FLayer& l, TensorId rq_id, TensorId lut_id, int eps_slot, double s_in, const HiddenStats& st,
-              double rms_eps, double* s_a_out, int split = -1, double column_ratio = 1.0) {
-    const bool wide = activation_bits == 16;
-    const double s_h = step_of(st.h, 32767, 1.25, percentile), s_t = step_of(st.t, 32767, 1.1, percentile),
-                 s_a = step_of(st.a, wide ? 32767 : 127, 1.0, percentile);
-    linear(l, rq_id, s_in, s_h, split, column_ratio);
-    const double s_g = gamma(l.g, l.out, static_cast<TensorId>(static_cast<int>(l.id) + 2));
-    qp[static_cast<std::size_t>(eps_slot)] = round_i32(rms_eps / (s_h * s_h));
-    set_multiplier(eps_slot + 1, eps_slot + 2, s_g / (2048.0 * s_t));
-    std::vector<std::int16_t> lut(q::kSiluLutSize);
-    for (int j = 0; j < q::kSiluLutSize; ++j) {
-      const double t = (256.0 * j - 32768.0) * s_t;
-      const long limit = wide ? 32767 : 127 * 128;
-      lut[static_cast<std::size_t>(j)] =
-          static_cast<std::int16_t>(std::clamp<long>(std::lround((wide ? 1.0 : 128.0) * silu(t) / s_a), -limit, limit));
-    }
-    tensors[lut_id] = bytes_of(lut);
-    *s_a_out = s_a;
-  }
-
-  void layer_norm(const float* g, const float* b, int dim, TensorId g_id, int eps_slot, double s_v, double ln_eps,
-                  double s_z) {
-    const double s_g = gamma(g, dim, g_id);
-    std::vector<std::int32_t> bq(static_cast<std::size_t>(dim));
-    for (int i = 0; i < dim; ++i) bq[static_cast<std::size_t>(i)] = round_i32(b[i] / s_z);
-    tensors[static_cast<TensorId>(static_cast<int>(g_id) + 1)] = bytes_of(bq);
-    qp[static_cast<std::size_t>(eps_slot)] = round_i32(ln_eps / (s_v * s_v) * dim * static_cast<double>(dim));
-    set_multiplier(eps_slot + 1, eps_slot + 2, s_g / (2048.0 * s_z));
-  }
-};
-
-void fill_from(void* ctx, const TensorSpec& spec, void* dst) {
-  auto* b = static_cast<Builder*>(ctx);
-  const std::vector<std::uint8_t>& src = spec.id == TensorId::kQParams ? bytes_of(b->qp) : b->tensors[spec.id];
-  const std::size_t n = static_cast<std::size_t>(spec.rows) * spec.cols * dtype_size(spec.dtype);
-  if (src.size() == n) std::memcpy(dst, src.data(), n);
-}
 
 }  // namespace
 
@@ -444,8 +211,10 @@ using MeasureCaps = Capacity<32, 64, 16, 128, 512, 1024>;
 double step_of_model(const JepaModel<MeasureCaps>&) { return 1.0; }
 template <class L>
 double step_of_model(const JepaQuantModel<MeasureCaps, L>& m) { return m.latent_scale(); }
+double step_of_model(const RssmQuantModel<MeasureCaps>& m) { return m.latent_scale(); }
 
-template <class QM>
+// FM: the float model (JepaModel, or RssmModel for the integer RSSM).
+template <class QM, class FM = JepaModel<MeasureCaps>>
 bool measure_impl(const ModelView& float_model, const ModelView& int8_model, const ModelView& policy_view,
                   const sim::DemoSet& demos, int candidates, std::uint64_t seed, AgreementReport* report,
                   std::string* error) {
@@ -453,7 +222,7 @@ bool measure_impl(const ModelView& float_model, const ModelView& int8_model, con
   using Caps = MeasureCaps;
   using L = typename ModelLatent<QM>::type;
   constexpr bool kFloat = std::is_same<L, float>::value;
-  auto fm = std::make_unique<JepaModel<Caps>>();
+  auto fm = std::make_unique<FM>();
   auto qm = std::make_unique<QM>();
   auto fpool = std::make_unique<CandidatePool<Caps, float>>();
   auto qpool = std::make_unique<CandidatePool<Caps, L>>();
@@ -581,6 +350,9 @@ bool measure_impl(const ModelView& float_model, const ModelView& int8_model, con
 bool measure_agreement(const ModelView& float_model, const ModelView& int8_model, const ModelView& policy_view,
                        const sim::DemoSet& demos, int candidates, std::uint64_t seed, AgreementReport* report,
                        std::string* error) {
+  if (int8_model.kind == ModelKind::kRssmInt8)
+    return measure_impl<RssmQuantModel<MeasureCaps>, RssmModel<MeasureCaps>>(float_model, int8_model, policy_view, demos,
+                                                                            candidates, seed, report, error);
   if (int8_model.kind == ModelKind::kJepa)
     return measure_impl<JepaModel<MeasureCaps>>(float_model, int8_model, policy_view, demos, candidates, seed, report,
                                                 error);

@@ -46,6 +46,14 @@ bool quantize_jepa(const ModelView& float_model, const sim::DemoSet& calib, cons
                    const std::string& metadata_json, std::vector<std::uint8_t>* file, QuantizeReport* report,
                    std::string* error);
 
+// float RSSM view (kind 2) + demonstrations -> integer RSSM file bytes (kind 5,
+// quantize_rssm.cpp). Uses activation_bits, weight_bits, calib_percentile and the
+// calibration dreams' length and stride; the latent is always int16 with step 1 / 32767
+// (latent_bits and latent_headroom do not apply).
+bool quantize_rssm(const ModelView& float_model, const sim::DemoSet& calib, const QuantizeOptions& opt,
+                   const std::string& metadata_json, std::vector<std::uint8_t>* file, QuantizeReport* report,
+                   std::string* error);
+
 // Agreement of the int8 model with the float one on demonstrations: latents, dreams and
 // the matcher's choice. Every `chunk` steps of an episode the flow policy samples N
 // chunks for the demonstrated observation; both models build their pools and, at phases
@@ -67,6 +75,7 @@ struct AgreementReport {
   std::vector<std::uint8_t> agree;
 };
 // int8_model may also be a float JEPA (kind 1): then it is compared as it is (no grid).
+// A float RSSM (kind 2) is compared with its integer twin (kind 5) the same way.
 bool measure_agreement(const ModelView& float_model, const ModelView& int8_model, const ModelView& policy,
                        const sim::DemoSet& demos, int candidates, std::uint64_t seed, AgreementReport* report,
                        std::string* error);

@@ -15,6 +15,7 @@
 #include "dreamchunk/jepa_model.hpp"
 #include "dreamchunk/latent_matcher.hpp"
 #include "dreamchunk/quant/jepa_int8_model.hpp"
+#include "dreamchunk/quant/rssm_int8_model.hpp"
 #include "dreamchunk/rssm_model.hpp"
 #include "policy/flow_policy.hpp"
 #include "run/progress.hpp"
@@ -260,10 +261,13 @@ bool run_eval(const std::string& task_name, const EvalConfig& cfg, EvalResult* r
   double match_us = 0.0;
   bool ok = false;
   const ModelDims& wd = wm.view.dims;
-  const int latent = wm.view.kind == ModelKind::kRssm ? static_cast<int>(wd[kDimDeter] + wd[kDimStochCats] * wd[kDimStochClasses])
-                                                      : static_cast<int>(wd[kDimLatent]);
-  if (cfg.int8 != (wm.view.kind == ModelKind::kJepaInt8))
+  const bool rssm_kind = wm.view.kind == ModelKind::kRssm || wm.view.kind == ModelKind::kRssmInt8;
+  const int latent = rssm_kind ? static_cast<int>(wd[kDimDeter] + wd[kDimStochCats] * wd[kDimStochClasses])
+                               : static_cast<int>(wd[kDimLatent]);
+  if (cfg.int8 != (wm.view.kind == ModelKind::kJepaInt8 || wm.view.kind == ModelKind::kRssmInt8))
     *error = cfg.wm_file + (cfg.int8 ? ": --int8 needs an int8 world model (dreamchunk quantize)" : ": an int8 world model needs --int8");
+  else if (wm.view.kind == ModelKind::kRssmInt8)
+    ok = run_all<RssmInt8Model<EvalCaps>>(task_name, cfg, wm.view, pol.view, c, latent, &totals, &match_us, error);
   else if (wm.view.kind == ModelKind::kJepaInt8 && wm.view.tensor_i32(TensorId::kQParams)[kQpLatentBits] == 16)
     ok = run_all<JepaInt16LatentModel<EvalCaps>>(task_name, cfg, wm.view, pol.view, c, latent, &totals, &match_us, error);
   else if (wm.view.kind == ModelKind::kJepaInt8)

@@ -31,8 +31,8 @@ struct EvalConfig {
   std::uint64_t seed = 1;
   int jobs = 2;
   std::string policy_file;  // kind 3
-  std::string wm_file;      // kind 1 (JEPA: LeWM / EB-JEPA), 2 (RSSM) or 4 (int8 JEPA)
-  bool int8 = false;        // the world model must be the int8 JEPA (dreamchunk quantize)
+  std::string wm_file;      // kind 1 (JEPA: LeWM / EB-JEPA), 2 (RSSM), 4 (int8 JEPA) or 5 (int8 RSSM)
+  bool int8 = false;        // the world model must be an integer one, kind 4 or 5 (dreamchunk quantize)
   bool progress = true;
 };
 

@@ -27,11 +27,13 @@ enum class Error : std::uint8_t {
   kStaleBatch,
   kBadBatchShape,
   kBufferTooSmall,
-  // int8 model file (kind 4): the values of its quantization tensors.
+  // int8 model files (kinds 4 and 5): the values of its quantization tensors.
   kBadRequantMultiplier,
   kBadRequantShift,
   kBadQuantParams,
   kBadLut,
+  // int8 RSSM file (kind 5): a Linear whose int32 accumulator could overflow.
+  kAccumulatorOverflow,
 };
 
 // Stable, human-readable name ("bad_magic", ...), for logs and test messages.

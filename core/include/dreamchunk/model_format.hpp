@@ -23,7 +23,7 @@ constexpr std::size_t kTensorAlign = 16;
 constexpr int kMaxTensors = 48;
 // Header flags. Bit 0: a metadata block follows the last tensor (docs/model-format.md):
 // its bytes (UTF-8 JSON by convention: the training config), then a u32 length, then the
-// CRC. Bit 1 (kind 4 only): every Linear weight is int16 per output channel and its
+// CRC. Bit 1 (kinds 4 and 5 only): every Linear weight is int16 per output channel and its
 // requantization row is (multiplier, shift, pre-shift): the int64 accumulator is first
 // divided by 2^pre-shift (docs/quantization.md). Any other bit is refused.
 constexpr std::uint32_t kFlagMetadata = 1u;
@@ -34,6 +34,7 @@ enum class ModelKind : std::uint16_t {
   kRssm = 2,  // R2-Dreamer style RSSM, argmax prior in dreams
   kFlowPolicy = 3,  // flow-matching chunk policy (SPEC section 4), the simulated VLA
   kJepaInt8 = 4,  // the JEPA model quantized to int8 (docs/quantization.md)
+  kRssmInt8 = 5,  // the RSSM quantized to integers, int16 latent [h; z] (docs/quantization.md)
 };
 
 enum class DType : std::uint16_t { kF32 = 1, kI8 = 2, kI16 = 3, kI32 = 4 };
@@ -94,6 +95,11 @@ enum class TensorId : std::uint16_t {
   // SiLU table. Weights, biases and norms reuse the float ids with integer dtypes.
   kQParams, kQEncRq0, kQEncLut0, kQEncRq1, kQProjRq0, kQProjLut0, kQProjRq1,
   kQActRq0, kQActLut0, kQActRq1, kQPredRq0, kQPredLut0, kQPredRq1, kQPredLut1, kQPredRq2,
+  // int8 RSSM (kind 5): kQParams (RssmQParam slots), then its tables in one tensor
+  // (RssmLut rows), and per Linear its requantization; enc.rq0 / enc.rq1 are shared
+  // with kind 4.
+  kQRssmLuts, kQInHRq, kQInZRq, kQInARq, kQBlockRq, kQGateRq, kQPriorRq0, kQPriorRq1, kQPriorRq2,
+  kQPostRq0, kQPostRq1,
   kTensorIdEnd
 };
 
@@ -125,6 +131,33 @@ enum QParam : int {
   kQParamCount
 };
 constexpr int kQInputFracBits = 16;  // float inputs enter as Q16.16
+
+// Slots of the int8 RSSM's kQParams tensor (kind 5, docs/quantization.md). Norm triples
+// as in QParam. The latent [h; z] has the fixed step 1 / 32767 and is not stored.
+enum RssmQParam : int {
+  kRqpObsMultiplier = 0, kRqpObsShift,  // Q16.16 observation -> int16 input
+  kRqpActMultiplier, kRqpActShift,      // Q16.16 action, clamped to +-1 (a / max(|a|, 1)) -> int16
+  kRqpEnc0Eps, kRqpEnc0GammaM, kRqpEnc0GammaShift,
+  kRqpInHEps, kRqpInHGammaM, kRqpInHGammaShift,
+  kRqpInZEps, kRqpInZGammaM, kRqpInZGammaShift,
+  kRqpInAEps, kRqpInAGammaM, kRqpInAGammaShift,
+  kRqpBlockEps, kRqpBlockGammaM, kRqpBlockGammaShift,
+  kRqpPrior0Eps, kRqpPrior0GammaM, kRqpPrior0GammaShift,
+  kRqpPrior1Eps, kRqpPrior1GammaM, kRqpPrior1GammaShift,
+  kRqpPost0Eps, kRqpPost0GammaM, kRqpPost0GammaShift,
+  kRqpEmbedLnEps, kRqpEmbedLnGammaM, kRqpEmbedLnGammaShift,
+  kRqpResetMultiplier, kRqpResetShift,  // r (Q15) x c (gate step) -> the tanh table's input step
+  kRqpActivationBits,                   // 8 or 16: the SiLU outputs (hidden activations)
+  kRqpCount
+};
+// Rows of the kind-5 table tensor kQRssmLuts, 257 int16 entries each (q::kSiluLutSize):
+// one SiLU table per hidden layer, then sigmoid (reset gate, output Q15), tanh (candidate,
+// output in the latent step 1 / 32767) and sigmoid (update gate, Q15).
+enum RssmLut : int {
+  kLutEnc0 = 0, kLutInH, kLutInZ, kLutInA, kLutBlock, kLutPrior0, kLutPrior1, kLutPost0,
+  kLutResetSigmoid, kLutCandidateTanh, kLutUpdateSigmoid,
+  kRssmLutCount
+};
 
 // The tensors a kind needs, in file order, with shapes derived from the dimensions.
 // Returns the count, or -1 with *err set for an unknown kind or unusable dimensions.

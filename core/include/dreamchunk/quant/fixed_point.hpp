@@ -110,6 +110,15 @@ inline std::int32_t float_to_fixed(float x, int frac_bits) {
   return negative ? -magnitude : magnitude;
 }
 
+// A float input vector (observation, action) to the int16 step of its first layer: Q16.16
+// from the bit pattern, then requantized and clamped to +-32767.
+inline void quantize_input(const float* x, int dim, std::int32_t m, std::int32_t shift, std::int16_t* out) {
+  for (int i = 0; i < dim; ++i) {
+    const std::int32_t fixed = float_to_fixed(x[i], 16);
+    out[i] = static_cast<std::int16_t>(clamp_i32(multiply_by_quantized_multiplier(fixed, m, shift), -32767, 32767));
+  }
+}
+
 // floor(sqrt(v)), bit by bit.
 inline std::uint64_t isqrt_u64(std::uint64_t v) {
   std::uint64_t result = 0;

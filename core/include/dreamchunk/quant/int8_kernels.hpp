@@ -62,6 +62,32 @@ void linear_sse2(const std::int16_t* W, const std::int32_t* bias, const std::int
 std::int32_t silu_lut(std::int32_t t, const std::int16_t* lut, std::int32_t frac_bits = 7, std::int32_t out_max = 127);
 constexpr int kSiluLutSize = 257;
 
+// The RSSM's gate nonlinearities (kind 5) are tables of the same form (frac_bits 0):
+// sigmoid entries round(32768 sigmoid(s_in (256 j - 32768))) in [0, 32767] (Q15, the
+// top entry clamped), tanh entries round(32767 tanh(.)) (the latent step 1 / 32767).
+inline std::int32_t sigmoid_lut(std::int32_t t, const std::int16_t* lut) { return silu_lut(t, lut, 0, 32767); }
+inline std::int32_t tanh_lut(std::int32_t t, const std::int16_t* lut) { return silu_lut(t, lut, 0, 32767); }
+
+// The block GRU's gated update of one candidate (RSSM, kind 5; SPEC section 2), per
+// element i of h (deter = blocks x block), block g = i / block, j = i % block, the gate
+// pre-activations of block g at gates[3 block g + (0, block, 2 block) + j] = (r, c, u):
+//   r  = sigmoid_lut(g_r)                                       (Q15)
+//   t  = clamp(MBQM(r g_c, reset_multiplier, reset_shift), +-32767) (the tanh table's step)
+//   c  = tanh_lut(t)                                            (step 1 / 32767)
+//   u  = sigmoid_lut(g_u)                                       (Q15; the "- 1" is in the bias)
+//   h' = h + RoundingDivideByPOT(u (c - h), 15)                 (ties away from zero)
+// |u (c - h)| <= 32767 x 65534 < 2^31, and h' lies between h and c: no clamp is needed.
+// Elementwise and a small share of the work: reference only, no optimised twin.
+struct GruTables {
+  const std::int16_t* reset = nullptr;   // sigmoid
+  const std::int16_t* candidate = nullptr;  // tanh
+  const std::int16_t* update = nullptr;  // sigmoid
+  std::int32_t reset_multiplier = 0;
+  std::int32_t reset_shift = 0;
+};
+void gru_update_reference(const std::int16_t* gates, int blocks, int block, const std::int16_t* h,
+                          const GruTables& t, std::int16_t* h_next);
+
 // In place, per row: h (int16 domain, |h| <= 32767) -> RMSNorm -> x gamma -> SiLU
 // (activation range). rms_norm_silu() may run an optimised twin (x86-64: AVX2 where the
 // CPU has it); rms_norm_silu_reference() is the plain loop it must equal bit for bit.

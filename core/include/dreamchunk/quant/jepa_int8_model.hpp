@@ -50,10 +50,17 @@ struct Int8DenseLayer {
   // Y = requant(W X + b), clamped to [lo, hi].
   void apply(const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy, std::int32_t lo,
              std::int32_t hi) const {
+    apply_rows(0, out, X, ldx, n, Y, ldy, lo, hi);
+  }
+  // Output channels row0 .. row0 + rows - 1 only, into Y's first `rows` columns (the
+  // RSSM's BlockLinear: block g is rows g x block of one weight).
+  void apply_rows(int row0, int rows, const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy,
+                  std::int32_t lo, std::int32_t hi) const {
+    const long off = static_cast<long>(row0) * in;
     if (w16 != nullptr)
-      q::linear(w16, b, rq, out, in, X, ldx, n, Y, ldy, lo, hi);
+      q::linear(w16 + off, b + row0, rq + 3 * row0, rows, in, X, ldx, n, Y, ldy, lo, hi);
     else
-      q::linear(w, b, rq, out, in, X, ldx, n, Y, ldy, lo, hi);
+      q::linear(w + off, b + row0, rq + 2 * row0, rows, in, X, ldx, n, Y, ldy, lo, hi);
   }
 
   // Y = SiLU(RMSNorm(W X + b)) in the activations' range.
@@ -179,10 +186,8 @@ class JepaQuantModel {
 
   // Float input -> Q16.16 (bit pattern) -> int16 step of the first layer.
   static void to_input(const float* x, int dim, std::int32_t m, std::int32_t shift, std::int16_t* out) {
-    for (int i = 0; i < dim; ++i) {
-      const std::int32_t fixed = q::float_to_fixed(x[i], kQInputFracBits);
-      out[i] = static_cast<std::int16_t>(q::clamp_i32(q::multiply_by_quantized_multiplier(fixed, m, shift), -32767, 32767));
-    }
+    static_assert(kQInputFracBits == 16, "q::quantize_input reads Q16.16");
+    q::quantize_input(x, dim, m, shift, out);
   }
 
   Int8DenseLayer enc0_, enc1_, proj0_, proj1_, act0_, act1_, pred0_, pred1_, pred2_;
