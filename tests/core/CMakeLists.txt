@@ -7,8 +7,9 @@ dc_add_doctest(NAME core_execution_cycle SOURCES test_execution_cycle.cpp LIBS d
 dc_add_doctest(NAME core_rollout_incremental SOURCES test_rollout_incremental.cpp LIBS dc_core)
 dc_add_doctest(NAME core_golden SOURCES test_golden.cpp LIBS dc_core)
 dc_add_doctest(NAME core_quant SOURCES test_quant.cpp LIBS dc_core)
+dc_add_doctest(NAME core_quant_rssm SOURCES test_quant_rssm.cpp LIBS dc_core)
 foreach(t core_model_format core_kernels core_latent_matcher core_execution_cycle
-          core_rollout_incremental core_golden core_quant)
+          core_rollout_incremental core_golden core_quant core_quant_rssm)
   target_include_directories(${t} PRIVATE ${DC_TEST_SUPPORT})
 endforeach()
 

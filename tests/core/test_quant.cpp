@@ -484,46 +484,8 @@ TEST_CASE("int8 model file: one named error per bad quantization value") {
 // The golden run: a seeded int8 model, integer-derived inputs and an integer plant, the
 // execution cycle for 8 replanning cycles. The hash covers every encoded latent, every
 // dream of every pool and every selection; all presets must reproduce it.
-// The seeded file with int16 weights (kFlagInt16Weights): w16 = 256 w8 + a seeded low
-// byte, bias x 256, pre-shift 8, so the activations stay in the seeded ranges and the
-// low bytes and the narrowing's rounding change every result.
-struct WideFromInt8 {
-  const ModelView* v;
-  Pcg32 rng;
-};
-void fill_wide(void* ctx, const TensorSpec& spec, void* dst) {
-  auto* c = static_cast<WideFromInt8*>(ctx);
-  const ModelView& v = *c->v;
-  const TensorSpec* src = v.spec(spec.id);
-  const std::uint8_t* bytes = nullptr;
-  for (int i = 0; i < v.tensor_count; ++i)
-    if (v.specs[i].id == spec.id) bytes = v.bytes[i];
-  const std::size_t count = static_cast<std::size_t>(spec.rows) * spec.cols;
-  const char* name = tensor_name(spec.id);
-  if (std::strstr(name, ".rq") != nullptr) {
-    auto* rq = static_cast<std::int32_t*>(dst);
-    const auto* r8 = reinterpret_cast<const std::int32_t*>(bytes);
-    for (std::uint32_t o = 0; o < spec.rows; ++o) {
-      rq[3 * o] = r8[2 * o];
-      rq[3 * o + 1] = r8[2 * o + 1];
-      rq[3 * o + 2] = 8;
-    }
-  } else if (spec.dtype == DType::kI16 && src->dtype == DType::kI8) {
-    auto* w = static_cast<std::int16_t*>(dst);
-    const auto* w8 = reinterpret_cast<const std::int8_t*>(bytes);
-    for (std::size_t i = 0; i < count; ++i) {
-      const std::int32_t v16 = w8[i] * 256 + random_i32(c->rng, -128, 127);
-      w[i] = static_cast<std::int16_t>(v16 < -32767 ? -32767 : (v16 > 32767 ? 32767 : v16));
-    }
-  } else if (std::strstr(name, ".b") != nullptr && std::strstr(name, "ln.") == nullptr && spec.cols == 1 &&
-             spec.dtype == DType::kI32 && spec.id != TensorId::kQParams) {
-    auto* b = static_cast<std::int32_t*>(dst);
-    const auto* b8 = reinterpret_cast<const std::int32_t*>(bytes);
-    for (std::size_t i = 0; i < count; ++i) b[i] = b8[i] * 256;
-  } else {
-    std::memcpy(dst, bytes, count * dtype_size(spec.dtype));
-  }
-}
+using test::fill_wide;
+using test::WideFromInt8;
 
 alignas(16) std::uint8_t g_wide_file[96 * 1024];
 

@@ -119,5 +119,47 @@ inline std::size_t make_int8_seeded_model(const ModelDims& dims, std::uint64_t s
   return e == Error::kOk ? written : 0;
 }
 
+// The seeded file with int16 weights (kFlagInt16Weights), from a parsed int8 file of
+// kind 4 or 5: w16 = 256 w8 + a seeded low byte, bias x 256, pre-shift 8, so the
+// activations stay in the seeded ranges and the low bytes and the narrowing's rounding
+// change every result.
+struct WideFromInt8 {
+  const ModelView* v;
+  Pcg32 rng;
+};
+inline void fill_wide(void* ctx, const TensorSpec& spec, void* dst) {
+  auto* c = static_cast<WideFromInt8*>(ctx);
+  const ModelView& v = *c->v;
+  const TensorSpec* src = v.spec(spec.id);
+  const std::uint8_t* bytes = nullptr;
+  for (int i = 0; i < v.tensor_count; ++i)
+    if (v.specs[i].id == spec.id) bytes = v.bytes[i];
+  const std::size_t count = static_cast<std::size_t>(spec.rows) * spec.cols;
+  const char* name = tensor_name(spec.id);
+  if (std::strstr(name, ".rq") != nullptr) {
+    auto* rq = static_cast<std::int32_t*>(dst);
+    const auto* r8 = reinterpret_cast<const std::int32_t*>(bytes);
+    for (std::uint32_t o = 0; o < spec.rows; ++o) {
+      rq[3 * o] = r8[2 * o];
+      rq[3 * o + 1] = r8[2 * o + 1];
+      rq[3 * o + 2] = 8;
+    }
+  } else if (spec.dtype == DType::kI16 && src->dtype == DType::kI8) {
+    auto* w = static_cast<std::int16_t*>(dst);
+    const auto* w8 = reinterpret_cast<const std::int8_t*>(bytes);
+    for (std::size_t i = 0; i < count; ++i) {
+      const std::int32_t v16 = w8[i] * 256 + (-128 + static_cast<std::int32_t>(c->rng.bounded(256)));
+      w[i] = static_cast<std::int16_t>(v16 < -32767 ? -32767 : (v16 > 32767 ? 32767 : v16));
+    }
+  } else if (std::strstr(name, ".b") != nullptr && std::strstr(name, "ln.") == nullptr && spec.cols == 1 &&
+             spec.dtype == DType::kI32 && spec.id != TensorId::kQParams) {
+    auto* b = static_cast<std::int32_t*>(dst);
+    const auto* b8 = reinterpret_cast<const std::int32_t*>(bytes);
+    for (std::size_t i = 0; i < count; ++i) b[i] = b8[i] * 256;
+  } else {
+    std::memcpy(dst, bytes, count * dtype_size(spec.dtype));
+  }
+}
+
 }  // namespace test
 }  // namespace dc
