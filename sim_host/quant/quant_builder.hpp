@@ -8,12 +8,14 @@
 #include <cstdint>
 #include <cstring>
 #include <map>
+#include <string>
 #include <utility>
 #include <vector>
 
 #include "dreamchunk/model_format.hpp"
 #include "dreamchunk/quant/fixed_point.hpp"
 #include "dreamchunk/quant/int8_kernels.hpp"
+#include "quant/quantize.hpp"
 
 namespace dc {
 namespace quant {
@@ -149,6 +151,9 @@ inline double step_of(const Range& r, int qmax, double headroom, double percenti
   return std::max(r.percentile(percentile), 1e-6) * headroom / qmax;
 }
 
+// write_model_raw's fill: the builder's tensors (q.params from qp).
+inline void fill_from(void* ctx, const TensorSpec& spec, void* dst);
+
 struct Builder {
   std::map<TensorId, std::vector<std::uint8_t>> tensors;
   std::vector<std::int32_t> qp = std::vector<std::int32_t>(kQParamCount, 0);
@@ -263,6 +268,28 @@ inline void fill_from(void* ctx, const TensorSpec& spec, void* dst) {
   const std::size_t n = static_cast<std::size_t>(spec.rows) * spec.cols * dtype_size(spec.dtype);
   if (src.size() == n) std::memcpy(dst, src.data(), n);
 }
+
+// The quantized file of `kind` from the builder's tensors (kFlagInt16Weights with int16
+// weights), and the report's builder figures.
+inline bool write_quantized(ModelKind kind, const ModelView& fm, Builder& b, const std::string& metadata_json,
+                            std::vector<std::uint8_t>* file, QuantizeReport* rep, std::string* error) {
+  const std::uint32_t layout = b.weight_bits == 16 ? kFlagInt16Weights : 0u;
+  const std::size_t size = model_file_size(kind, fm.dims, metadata_json.size(), layout);
+  file->assign(size + 16, 0);
+  std::size_t written = 0;
+  const Error e = write_model_raw(kind, fm.dims, fm.rms_eps, fm.ln_eps, fill_from, &b, file->data(), file->size(),
+                                  &written, metadata_json.empty() ? nullptr : metadata_json.data(),
+                                  metadata_json.size(), layout);
+  if (e != Error::kOk) {
+    *error = error_name(e);
+    return false;
+  }
+  file->resize(written);
+  rep->saturated_multipliers = b.saturated;
+  rep->coarsened_channels = b.coarsened_channels;
+  return true;
+}
+
 
 }  // namespace detail
 }  // namespace quant

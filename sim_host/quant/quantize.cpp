@@ -178,21 +178,8 @@ bool quantize_jepa(const ModelView& fm, const sim::DemoSet& calib, const Quantiz
   std::memcpy(&bits, &zf, sizeof bits);
   b.qp[kQpLatentScaleBits] = static_cast<std::int32_t>(bits);
 
-  const std::uint32_t layout = opt.weight_bits == 16 ? kFlagInt16Weights : 0u;
-  const std::size_t size = model_file_size(ModelKind::kJepaInt8, fm.dims, metadata_json.size(), layout);
-  file->assign(size + 16, 0);
-  std::size_t written = 0;
-  const Error e = write_model_raw(ModelKind::kJepaInt8, fm.dims, fm.rms_eps, fm.ln_eps, fill_from, &b, file->data(),
-                                  file->size(), &written, metadata_json.empty() ? nullptr : metadata_json.data(),
-                                  metadata_json.size(), layout);
-  if (e != Error::kOk) {
-    *error = error_name(e);
-    return false;
-  }
-  file->resize(written);
+  if (!write_quantized(ModelKind::kJepaInt8, fm, b, metadata_json, file, &rep, error)) return false;
   rep.latent_scale = s_z;
-  rep.saturated_multipliers = b.saturated;
-  rep.coarsened_channels = b.coarsened_channels;
   *report = rep;
   return true;
 }

@@ -269,25 +269,12 @@ bool quantize_rssm(const ModelView& fm, const sim::DemoSet& calib, const Quantiz
   table(gate_table(sigmoid, s_g, 32768.0, 0, 32767));
   b.tensors[TensorId::kQRssmLuts] = bytes_of(luts);
 
-  const std::uint32_t layout = opt.weight_bits == 16 ? kFlagInt16Weights : 0u;
-  const std::size_t size = model_file_size(ModelKind::kRssmInt8, fm.dims, metadata_json.size(), layout);
-  if (size == 0) {
+  if (model_file_size(ModelKind::kRssmInt8, fm.dims) == 0) {
     *error = "the model's dimensions do not fit the integer RSSM (bad_dimensions)";
     return false;
   }
-  file->assign(size + 16, 0);
-  std::size_t written = 0;
-  const Error e = write_model_raw(ModelKind::kRssmInt8, fm.dims, fm.rms_eps, fm.ln_eps, fill_from, &b, file->data(),
-                                  file->size(), &written, metadata_json.empty() ? nullptr : metadata_json.data(),
-                                  metadata_json.size(), layout);
-  if (e != Error::kOk) {
-    *error = error_name(e);
-    return false;
-  }
-  file->resize(written);
+  if (!write_quantized(ModelKind::kRssmInt8, fm, b, metadata_json, file, &rep, error)) return false;
   rep.latent_scale = s_s;
-  rep.saturated_multipliers = b.saturated;
-  rep.coarsened_channels = b.coarsened_channels;
   *report = rep;
   return true;
 }

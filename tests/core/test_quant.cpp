@@ -15,6 +15,7 @@
 #include "dreamchunk/quant/fixed_point.hpp"
 #include "dreamchunk/quant/int8_kernels.hpp"
 #include "dreamchunk/quant/jepa_int8_model.hpp"
+#include "golden_cycle.hpp"
 #include "test_caps.hpp"
 #include "test_int8_model.hpp"
 #include "test_models.hpp"
@@ -481,9 +482,8 @@ TEST_CASE("int8 model file: one named error per bad quantization value") {
   CHECK(parse_model(ByteSpan{wide, ln}, &wv) == Error::kBadDimensions);
 }
 
-// The golden run: a seeded int8 model, integer-derived inputs and an integer plant, the
-// execution cycle for 8 replanning cycles. The hash covers every encoded latent, every
-// dream of every pool and every selection; all presets must reproduce it.
+// The golden run (tests/support/golden_cycle.hpp) of a seeded int8 model: integer-derived
+// inputs and an integer plant, 8 replanning cycles; all presets must reproduce the hash.
 using test::fill_wide;
 using test::WideFromInt8;
 
@@ -491,8 +491,6 @@ alignas(16) std::uint8_t g_wide_file[96 * 1024];
 
 template <class Model, class Cycle>
 std::uint32_t golden_run(Model& model, Cycle& cycle, int latent_bits, bool wide_weights = false) {
-  using L = typename Model::Latent;
-  constexpr int kN = 6, kH = 8, kS = 6, kObs = 12, kAct = 3;
   std::size_t n = test::make_int8_seeded_model(test::small_jepa_dims(), 77, g_file, sizeof g_file, latent_bits);
   REQUIRE(parse_model(ByteSpan{g_file, n}, &g_view) == Error::kOk);
   if (wide_weights) {
@@ -504,65 +502,10 @@ std::uint32_t golden_run(Model& model, Cycle& cycle, int latent_bits, bool wide_
     REQUIRE(g_view.tensor_i16(TensorId::kPredW1) != nullptr);
   }
   REQUIRE(model.bind(g_view) == Error::kOk);
-  CycleConfig c;
-  c.candidates = kN;
-  c.chunk_length = kH;
-  c.execution_horizon = kS;
-  c.inference_delay = 1;
-  REQUIRE(cycle.configure(c, &model) == Error::kOk);
-  Pcg32 rng(2026);
-  std::int32_t state[kObs];  // plant state in steps of 1/1024
-  for (std::int32_t& s : state) s = random_i32(rng, -1024, 1024);
-  static float chunks[kN * kH * kAct];
-  float obs[kObs];
-  std::uint32_t h = kFnvBasis;
-  int matched = 0, exact = 0, distinct = 0;
-  for (int t = 0; t < 8 * kS; ++t) {
-    for (int i = 0; i < kObs; ++i) obs[i] = static_cast<float>(state[i]) / 1024.0f;
-    cycle.begin_tick(obs);
-    h = fnv1a(h, cycle.observation_latent(), sizeof(L) * static_cast<std::size_t>(model.latent_dim()));
-    if (cycle.request_pending()) {
-      for (float& a : chunks) a = static_cast<float>(random_i32(rng, -1536, 1536)) / 1024.0f;
-      REQUIRE(cycle.submit(cycle.request().cycle, chunks, kN * kH * kAct) == Error::kOk);
-    }
-    const TickTelemetry& tel = cycle.end_tick();
-    if (tel.action_valid) {
-      ++matched;
-      // The cycle's choice is the exact integer argmin over the current phase.
-      const auto& pool = cycle.front();
-      std::int64_t best = INT64_MAX;
-      int best_n = 0;
-      for (int j = 0; j < kN; ++j) {
-        const std::int64_t d = q::squared_distance(cycle.observation_latent(), pool.latent(j, tel.pool_index),
-                                                   model.latent_dim());
-        if (d < best) {
-          best = d;
-          best_n = j;
-        }
-      }
-      exact += tel.chosen == best_n;
-      distinct += pool.latent(0, tel.pool_index)[0] != pool.latent(kN - 1, tel.pool_index)[0];
-    }
-    const std::int16_t chosen = tel.chosen;
-    h = fnv1a(h, &chosen, sizeof chosen);
-    if (tel.swapped) {
-      const auto& pool = cycle.front();
-      for (int k = 0; k < kH; ++k) h = fnv1a(h, pool.phase(k), sizeof(L) * kN * TestCaps::kMaxLatent);
-    }
-    // Integer plant: decay plus the executed action (read back as Q10) through a mix.
-    const float* a = cycle.action();
-    for (int i = 0; i < kObs; ++i) {
-      std::int32_t u = 0;
-      for (int j = 0; a != nullptr && j < kAct; ++j) u += ((i + 2 * j) % 5 - 2) * q::float_to_fixed(a[j], 10);
-      state[i] = state[i] * 7 / 8 + u / 4 + ((t + i) % 7) * 16 - 48;
-    }
-  }
+  const test::GoldenCounts g = test::golden_cycle<TestCaps>(model, cycle, 2026);
   std::printf("golden hash, int%d latent, int%d weights: 0x%08x (%d matched ticks, %d with distinct dreams)\n",
-              latent_bits, wide_weights ? 16 : 8, static_cast<unsigned>(h), matched, distinct);
-  CHECK(matched == 8 * kS - 1);
-  CHECK(exact == matched);
-  CHECK(distinct > matched / 2);  // the dreams really differ: the hash is not of a constant
-  return h;
+              latent_bits, wide_weights ? 16 : 8, static_cast<unsigned>(g.hash), g.matched, g.distinct);
+  return g.hash;
 }
 
 JepaInt16LatentModel<TestCaps> g_model16;

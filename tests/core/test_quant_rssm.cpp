@@ -15,6 +15,7 @@
 #include "dreamchunk/quant/int8_kernels.hpp"
 #include "dreamchunk/quant/rssm_int8_model.hpp"
 #include "dreamchunk/rssm_model.hpp"
+#include "golden_cycle.hpp"
 #include "test_caps.hpp"
 #include "test_rssm_int8_model.hpp"
 
@@ -244,11 +245,9 @@ TEST_CASE("int8 RSSM: the action's a / max(|a|, 1) is an integer clamp to +-1") 
 
 namespace {
 
-// The golden run: a seeded kind-5 model, integer-derived inputs and an integer plant, the
-// execution cycle for 8 replanning cycles. The hash covers every encoded latent, every
-// dream of every pool and every selection; all presets must reproduce it.
+// The golden run (tests/support/golden_cycle.hpp) of the seeded kind-5 model, with int8
+// weights or the int16 weights made from them.
 std::uint32_t golden_run(bool wide_weights) {
-  constexpr int kN = 6, kH = 8, kS = 6, kObs = 12, kAct = 3;
   std::size_t n = make_model();
   ModelView v;
   REQUIRE(parse_model(ByteSpan{g_file, n}, &v) == Error::kOk);
@@ -263,62 +262,10 @@ std::uint32_t golden_run(bool wide_weights) {
   static ModelView view;
   view = v;
   REQUIRE(g_model.bind(view) == Error::kOk);
-  CycleConfig c;
-  c.candidates = kN;
-  c.chunk_length = kH;
-  c.execution_horizon = kS;
-  c.inference_delay = 1;
-  REQUIRE(g_cycle.configure(c, &g_model) == Error::kOk);
-  Pcg32 rng(2027);
-  std::int32_t state[kObs];  // plant state in steps of 1/1024
-  for (std::int32_t& x : state) x = random_i32(rng, -1024, 1024);
-  static float chunks[kN * kH * kAct];
-  float obs[kObs];
-  std::uint32_t h = kFnvBasis;
-  int matched = 0, exact = 0, distinct = 0;
-  for (int t = 0; t < 8 * kS; ++t) {
-    for (int i = 0; i < kObs; ++i) obs[i] = static_cast<float>(state[i]) / 1024.0f;
-    g_cycle.begin_tick(obs);
-    h = fnv1a(h, g_cycle.observation_latent(), sizeof(std::int16_t) * 32);
-    if (g_cycle.request_pending()) {
-      for (float& a : chunks) a = static_cast<float>(random_i32(rng, -1536, 1536)) / 1024.0f;
-      REQUIRE(g_cycle.submit(g_cycle.request().cycle, chunks, kN * kH * kAct) == Error::kOk);
-    }
-    const TickTelemetry& tel = g_cycle.end_tick();
-    if (tel.action_valid) {
-      ++matched;
-      const auto& pool = g_cycle.front();
-      std::int64_t best = INT64_MAX;
-      int best_n = 0;
-      for (int j = 0; j < kN; ++j) {
-        const std::int64_t d = q::squared_distance(g_cycle.observation_latent(), pool.latent(j, tel.pool_index), 32);
-        if (d < best) {
-          best = d;
-          best_n = j;
-        }
-      }
-      exact += tel.chosen == best_n;
-      distinct += pool.latent(0, tel.pool_index)[0] != pool.latent(kN - 1, tel.pool_index)[0];
-    }
-    const std::int16_t chosen = tel.chosen;
-    h = fnv1a(h, &chosen, sizeof chosen);
-    if (tel.swapped) {
-      const auto& pool = g_cycle.front();
-      for (int k = 0; k < kH; ++k) h = fnv1a(h, pool.phase(k), sizeof(std::int16_t) * kN * TestCaps::kMaxLatent);
-    }
-    const float* a = g_cycle.action();
-    for (int i = 0; i < kObs; ++i) {
-      std::int32_t u = 0;
-      for (int j = 0; a != nullptr && j < kAct; ++j) u += ((i + 2 * j) % 5 - 2) * q::float_to_fixed(a[j], 10);
-      state[i] = state[i] * 7 / 8 + u / 4 + ((t + i) % 7) * 16 - 48;
-    }
-  }
+  const test::GoldenCounts g = test::golden_cycle<TestCaps>(g_model, g_cycle, 2027);
   std::printf("golden hash, int RSSM, int%d weights: 0x%08x (%d matched ticks, %d with distinct dreams)\n",
-              wide_weights ? 16 : 8, static_cast<unsigned>(h), matched, distinct);
-  CHECK(matched == 8 * kS - 1);
-  CHECK(exact == matched);
-  CHECK(distinct > matched / 2);
-  return h;
+              wide_weights ? 16 : 8, static_cast<unsigned>(g.hash), g.matched, g.distinct);
+  return g.hash;
 }
 
 }  // namespace

@@ -7,9 +7,3 @@ target_compile_definitions(sim_quantize PRIVATE DC_TEST_DATA_DIR="${PROJECT_SOUR
 if(DC_SANITIZE)
   target_compile_definitions(sim_quantize PRIVATE DC_QUANTIZE_TEST_ONE_CASE=1)
 endif()
-# The same for the shipped RSSM (kind 5): the int16 variant alone in the sanitizer build.
-dc_add_doctest(NAME sim_quantize_rssm SOURCES test_quantize_rssm.cpp LIBS dc_sim)
-target_compile_definitions(sim_quantize_rssm PRIVATE DC_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data")
-if(DC_SANITIZE)
-  target_compile_definitions(sim_quantize_rssm PRIVATE DC_QUANTIZE_TEST_ONE_CASE=1)
-endif()

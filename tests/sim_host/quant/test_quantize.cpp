@@ -1,5 +1,5 @@
-// dreamchunk quantize on the shipped LeWM and EB-JEPA models (SO-101 pick-insert):
-// a valid, smaller kind-4 file, the same bytes every run, and its agreement with the
+// dreamchunk quantize on the shipped LeWM, EB-JEPA and RSSM models (SO-101 pick-insert):
+// a valid, smaller kind-4 (JEPA) or kind-5 (RSSM) file, the same bytes every run, and its agreement with the
 // float model on held-out demonstrations. The agreement figures are printed (they are
 // the measurement, docs/quantization.md); the checks are floors that catch a broken
 // scheme, not the figures themselves.
@@ -16,8 +16,10 @@ using namespace dc;
 
 namespace {
 
+// wm "rssm": quantize_rssm (kind 5; latent_bits does not apply), else quantize_jepa.
 void check_model(const char* wm, int latent_bits = 8, int activation_bits = 8, double agreement_floor = 0.5,
-                 int weight_bits = 8) {
+                 int weight_bits = 8, double max_rel_error = 0.1) {
+  const bool rssm = std::string(wm) == "rssm";
   const std::string models = std::string(DC_SHIPPED_MODELS_DIR) + "/so101_pick_insert/";
   train::LoadedModel fm, pm;
   sim::DemoSet calib, held;
@@ -32,15 +34,16 @@ void check_model(const char* wm, int latent_bits = 8, int activation_bits = 8, d
   opt.latent_bits = latent_bits;
   opt.activation_bits = activation_bits;
   opt.weight_bits = weight_bits;
-  REQUIRE(quant::quantize_jepa(fm.view, calib, opt, "{}", &a, &rep, &error));
-  REQUIRE(quant::quantize_jepa(fm.view, calib, opt, "{}", &b, &rep, &error));
+  const auto quantize = rssm ? quant::quantize_rssm : quant::quantize_jepa;
+  REQUIRE(quantize(fm.view, calib, opt, "{}", &a, &rep, &error));
+  REQUIRE(quantize(fm.view, calib, opt, "{}", &b, &rep, &error));
   CHECK(a == b);  // deterministic
   CHECK(rep.saturated_multipliers == 0);
   // int8 weights: under a third of the float file; int16 weights: under two thirds.
   CHECK(a.size() * 3 < fm.size * (weight_bits == 16 ? 2 : 1));
   ModelView qv;
   REQUIRE(parse_model(ByteSpan{a.data(), a.size()}, &qv) == Error::kOk);
-  CHECK(qv.kind == ModelKind::kJepaInt8);
+  CHECK(qv.kind == (rssm ? ModelKind::kRssmInt8 : ModelKind::kJepaInt8));
   quant::AgreementReport ar;
   REQUIRE(quant::measure_agreement(fm.view, qv, pm.view, held, 10, 1, &ar, &error));
   const double agree = static_cast<double>(ar.agreeing) / static_cast<double>(ar.ticks);
@@ -50,22 +53,27 @@ void check_model(const char* wm, int latent_bits = 8, int activation_bits = 8, d
               100.0 * static_cast<double>(ar.clear_agreeing) / static_cast<double>(ar.clear_ticks),
               ar.encode_rel_error, ar.dream_rel_error_first, ar.chunk - 1, ar.dream_rel_error_last);
   CHECK(ar.ticks > 300);
-  CHECK(ar.encode_rel_error < 0.1);
-  CHECK(ar.dream_rel_error_first < 0.1);
+  CHECK(ar.encode_rel_error < max_rel_error);
+  CHECK(ar.dream_rel_error_first < max_rel_error);
   CHECK(agree > agreement_floor);
 }
 
 }  // namespace
 
 TEST_CASE("quantize: LeWM") { check_model("lewm"); }
+// The RSSM variant that agrees (docs/quantization.md): int16 activations and weights.
+TEST_CASE("quantize: RSSM, int16 activations and weights") { check_model("rssm", 16, 16, 0.97, 16); }
 #ifndef DC_QUANTIZE_TEST_ONE_CASE
 TEST_CASE("quantize: EB-JEPA") { check_model("ebjepa"); }
 TEST_CASE("quantize: LeWM, int16 latent and activations") { check_model("lewm", 16, 16, 0.85); }
 // The shipped variant (models/so101_pick_insert/lewm.int8.dcm, scripts/quantize_models.sh).
 TEST_CASE("quantize: LeWM, int16 latent, activations and weights") { check_model("lewm", 16, 16, 0.97, 16); }
+// All-int8 RSSM: a one-hot category flips wherever a logit margin is below the int8
+// error, hence the large latent errors (docs/quantization.md).
+TEST_CASE("quantize: RSSM, all int8") { check_model("rssm", 16, 8, 0.4, 8, 0.5); }
 #endif
 
-TEST_CASE("quantize: refuses a model that is not a float JEPA") {
+TEST_CASE("quantize: refuses a model of the other family") {
   const std::string models = std::string(DC_SHIPPED_MODELS_DIR) + "/so101_pick_insert/";
   train::LoadedModel rm;
   sim::DemoSet calib;
@@ -76,6 +84,10 @@ TEST_CASE("quantize: refuses a model that is not a float JEPA") {
   quant::QuantizeReport rep;
   CHECK_FALSE(quant::quantize_jepa(rm.view, calib, quant::QuantizeOptions{}, "{}", &out, &rep, &error));
   CHECK(error.find("not a JEPA") != std::string::npos);
+  train::LoadedModel jm;
+  REQUIRE(train::load_model_file(models + "lewm.dcm", &jm, &error));
+  CHECK_FALSE(quant::quantize_rssm(jm.view, calib, quant::QuantizeOptions{}, "{}", &out, &rep, &error));
+  CHECK(error.find("not an RSSM") != std::string::npos);
 }
 
 TEST_CASE("quantize: the agreement check refuses a policy of another task") {
