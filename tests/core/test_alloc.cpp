@@ -1,7 +1,7 @@
 // Proof of no heap: with malloc, calloc, realloc and every operator new replaced by
 // counting traps (tests/support/counting_allocator.cpp), 10,000 ticks of a complete
-// JEPA and a complete RSSM world model, with a new batch of chunks every cycle, make
-// zero allocations after load.
+// JEPA and a complete RSSM world model (float, and the integer RSSM), with a new batch of
+// chunks every cycle, make zero allocations after load.
 #include <doctest/doctest.h>
 
 #include <cmath>
@@ -10,9 +10,11 @@
 #include "counting_allocator.hpp"
 #include "dreamchunk/execution_cycle.hpp"
 #include "dreamchunk/jepa_model.hpp"
+#include "dreamchunk/quant/rssm_int8_model.hpp"
 #include "dreamchunk/rssm_model.hpp"
 #include "test_caps.hpp"
 #include "test_models.hpp"
+#include "test_rssm_int8_model.hpp"
 
 using namespace dc;
 using test::TestCaps;
@@ -27,6 +29,8 @@ JepaModel<TestCaps> g_jepa;
 RssmModel<TestCaps> g_rssm;
 ExecutionCycle<TestCaps, JepaModel<TestCaps>> g_jepa_cycle;
 ExecutionCycle<TestCaps, RssmModel<TestCaps>> g_rssm_cycle;
+RssmInt8Model<TestCaps> g_rssm_int8;
+ExecutionCycle<TestCaps, RssmInt8Model<TestCaps>> g_rssm_int8_cycle;
 float g_chunks[kN * kH * kAct];
 
 template <class Model, class Cycle>
@@ -87,4 +91,11 @@ TEST_CASE("zero allocations after load: 10,000 ticks, JEPA and RSSM, every selec
   REQUIRE(parse_model(ByteSpan{g_file, n}, &g_view) == Error::kOk);
   REQUIRE(g_rssm.bind(g_view) == Error::kOk);
   CHECK(run_ticks(g_rssm, g_rssm_cycle, Selection::kNearestL2) == 0);
+}
+
+TEST_CASE("zero allocations after load: 10,000 ticks of the integer RSSM (kind 5)") {
+  const std::size_t n = test::make_rssm_int8_seeded_model(3, g_file, sizeof g_file);
+  REQUIRE(parse_model(ByteSpan{g_file, n}, &g_view) == Error::kOk);
+  REQUIRE(g_rssm_int8.bind(g_view) == Error::kOk);
+  CHECK(run_ticks(g_rssm_int8, g_rssm_int8_cycle, Selection::kNearestL2) == 0);
 }

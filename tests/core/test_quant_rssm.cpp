@@ -271,6 +271,7 @@ std::uint32_t golden_run(bool wide_weights) {
 }  // namespace
 
 TEST_CASE("golden: integer RSSM dreams and selections hash the same on every target") {
+  std::printf("int8 linear twin on this build: %s, norms: %s\n", q::linear_variant(), q::norm_variant());
   CHECK(golden_run(false) == 0x51615155u);
 }
 
