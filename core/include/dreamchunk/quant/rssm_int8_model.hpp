@@ -32,6 +32,7 @@ class RssmQuantModel {
   static constexpr ModelKind kKind = ModelKind::kRssmInt8;
   using Latent = std::int16_t;
   static constexpr std::int32_t kOne = 32767;  // the latent step is 1 / kOne
+  static constexpr float kLatentStep = 1.0f / 32767.0f;  // a compile-time constant
 
   Error bind(const ModelView& v) {
     bound_ = false;
@@ -90,7 +91,7 @@ class RssmQuantModel {
   int deter_dim() const { return deter_; }
   int stoch_dim() const { return stoch_; }
   // Real value of one latent step (for reporting distances; selection never uses it).
-  float latent_scale() const { return 1.0f / static_cast<float>(kOne); }
+  float latent_scale() const { return kLatentStep; }
 
   // [0; onehot(argmax posterior(h = 0, embed(o)))].
   void encode(const float* obs, Latent* s) {
