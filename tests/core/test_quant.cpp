@@ -16,12 +16,16 @@
 #include "dreamchunk/quant/int8_kernels.hpp"
 #include "dreamchunk/quant/jepa_int8_model.hpp"
 #include "golden_cycle.hpp"
+#include "model_file_edit.hpp"
 #include "test_caps.hpp"
 #include "test_int8_model.hpp"
 #include "test_models.hpp"
 
 using namespace dc;
 using test::TestCaps;
+using test::put_i32;
+using test::random_i32;
+using test::reseal;
 
 namespace {
 
@@ -30,26 +34,10 @@ ModelView g_view;
 JepaInt8Model<TestCaps> g_model;
 ExecutionCycle<TestCaps, JepaInt8Model<TestCaps>> g_cycle;
 
-std::int32_t random_i32(Pcg32& rng, std::int32_t lo, std::int32_t hi) {
-  return lo + static_cast<std::int32_t>(rng.bounded(static_cast<std::uint32_t>(hi - lo + 1)));
-}
-
-void put_i32(std::uint8_t* p, std::int32_t v) { std::memcpy(p, &v, 4); }
-void reseal(std::uint8_t* p, std::size_t size) {
-  const std::uint32_t c = crc32(p, size - 4);
-  std::memcpy(p + size - 4, &c, 4);
-}
 std::size_t make_model() {
   return test::make_int8_seeded_model(test::small_jepa_dims(), 77, g_file, sizeof g_file);
 }
-// Byte offset of a tensor in the file (its table entry's offset field).
-std::size_t offset_of(TensorId id, std::size_t n) {
-  ModelView v;
-  REQUIRE(parse_model(ByteSpan{g_file, n}, &v) == Error::kOk);
-  for (int i = 0; i < v.tensor_count; ++i)
-    if (v.specs[i].id == id) return static_cast<std::size_t>(v.bytes[i] - g_file);
-  return 0;
-}
+std::size_t offset_of(TensorId id, std::size_t n) { return test::tensor_offset(g_file, n, id); }
 Error parse(std::size_t n) {
   ModelView v;
   return parse_model(ByteSpan{g_file, n}, &v);
@@ -392,13 +380,7 @@ TEST_CASE("int8 model file: parses, binds, and refuses the float model types") {
   using Tiny = Capacity<2, 4, 4, 16, 8, 96>;  // latent capacity 8 < 16
   static JepaInt8Model<Tiny> tiny;
   CHECK(tiny.bind(v) == Error::kOverCapacity);
-  static std::uint8_t fbuf[64 * 1024];
-  const std::size_t fn = test::make_seeded_model(ModelKind::kJepa, test::small_jepa_dims(), 1, fbuf, sizeof fbuf);
-  ModelView fv;
-  REQUIRE(parse_model(ByteSpan{fbuf, fn}, &fv) == Error::kOk);
-  CHECK(g_model.bind(fv) == Error::kWrongModelKind);
-  CHECK(write_model(ModelKind::kJepaInt8, test::small_jepa_dims(), 1e-6f, 1e-5f, test::fill_seeded, nullptr, fbuf,
-                    sizeof fbuf, nullptr) == Error::kWrongModelKind);
+  test::check_refuses_float_file(g_model, ModelKind::kJepa, ModelKind::kJepaInt8, test::small_jepa_dims());
 }
 
 TEST_CASE("int8 model file: one named error per bad quantization value") {

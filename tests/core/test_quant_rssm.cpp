@@ -16,11 +16,15 @@
 #include "dreamchunk/quant/rssm_int8_model.hpp"
 #include "dreamchunk/rssm_model.hpp"
 #include "golden_cycle.hpp"
+#include "model_file_edit.hpp"
 #include "test_caps.hpp"
 #include "test_rssm_int8_model.hpp"
 
 using namespace dc;
 using test::TestCaps;
+using test::put_i32;
+using test::random_i32;
+using test::reseal;
 
 namespace {
 
@@ -29,22 +33,8 @@ alignas(16) std::uint8_t g_wide_file[96 * 1024];
 RssmQuantModel<TestCaps> g_model;
 ExecutionCycle<TestCaps, RssmQuantModel<TestCaps>> g_cycle;
 
-std::int32_t random_i32(Pcg32& rng, std::int32_t lo, std::int32_t hi) {
-  return lo + static_cast<std::int32_t>(rng.bounded(static_cast<std::uint32_t>(hi - lo + 1)));
-}
-void put_i32(std::uint8_t* p, std::int32_t v) { std::memcpy(p, &v, 4); }
-void reseal(std::uint8_t* p, std::size_t size) {
-  const std::uint32_t c = crc32(p, size - 4);
-  std::memcpy(p + size - 4, &c, 4);
-}
 std::size_t make_model() { return test::make_rssm_int8_seeded_model(91, g_file, sizeof g_file); }
-std::size_t offset_of(TensorId id, std::size_t n) {
-  ModelView v;
-  REQUIRE(parse_model(ByteSpan{g_file, n}, &v) == Error::kOk);
-  for (int i = 0; i < v.tensor_count; ++i)
-    if (v.specs[i].id == id) return static_cast<std::size_t>(v.bytes[i] - g_file);
-  return 0;
-}
+std::size_t offset_of(TensorId id, std::size_t n) { return test::tensor_offset(g_file, n, id); }
 Error parse(std::size_t n) {
   ModelView v;
   return parse_model(ByteSpan{g_file, n}, &v);
@@ -155,13 +145,7 @@ TEST_CASE("int8 RSSM file: parses, binds, and refuses the other model types") {
   using Narrow = Capacity<2, 4, 4, 16, 32, 72>;  // width 72 < 3 hidden + block 80
   static RssmQuantModel<Narrow> narrow;
   CHECK(narrow.bind(v) == Error::kOverCapacity);
-  static std::uint8_t fbuf[64 * 1024];
-  const std::size_t fn = test::make_seeded_model(ModelKind::kRssm, test::small_rssm_int8_dims(), 1, fbuf, sizeof fbuf);
-  ModelView fv;
-  REQUIRE(parse_model(ByteSpan{fbuf, fn}, &fv) == Error::kOk);
-  CHECK(g_model.bind(fv) == Error::kWrongModelKind);
-  CHECK(write_model(ModelKind::kRssmInt8, test::small_rssm_int8_dims(), 1e-6f, 1e-5f, test::fill_seeded, nullptr, fbuf,
-                    sizeof fbuf, nullptr) == Error::kWrongModelKind);
+  test::check_refuses_float_file(g_model, ModelKind::kRssm, ModelKind::kRssmInt8, test::small_rssm_int8_dims());
 }
 
 TEST_CASE("int8 RSSM file: one named error per bad quantization value") {
