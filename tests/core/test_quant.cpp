@@ -16,12 +16,17 @@
 #include "dreamchunk/quant/fixed_point.hpp"
 #include "dreamchunk/quant/int8_kernels.hpp"
 #include "dreamchunk/quant/jepa_int8_model.hpp"
+#include "golden_cycle.hpp"
+#include "model_file_edit.hpp"
 #include "test_caps.hpp"
 #include "test_int8_model.hpp"
 #include "test_models.hpp"
 
 using namespace dc;
 using test::TestCaps;
+using test::put_i32;
+using test::random_i32;
+using test::reseal;
 
 namespace {
 
@@ -30,26 +35,10 @@ ModelView g_view;
 JepaInt8Model<TestCaps> g_model;
 ExecutionCycle<TestCaps, JepaInt8Model<TestCaps>> g_cycle;
 
-std::int32_t random_i32(Pcg32& rng, std::int32_t lo, std::int32_t hi) {
-  return lo + static_cast<std::int32_t>(rng.bounded(static_cast<std::uint32_t>(hi - lo + 1)));
-}
-
-void put_i32(std::uint8_t* p, std::int32_t v) { std::memcpy(p, &v, 4); }
-void reseal(std::uint8_t* p, std::size_t size) {
-  const std::uint32_t c = crc32(p, size - 4);
-  std::memcpy(p + size - 4, &c, 4);
-}
 std::size_t make_model() {
   return test::make_int8_seeded_model(test::small_jepa_dims(), 77, g_file, sizeof g_file);
 }
-// Byte offset of a tensor in the file (its table entry's offset field).
-std::size_t offset_of(TensorId id, std::size_t n) {
-  ModelView v;
-  REQUIRE(parse_model(ByteSpan{g_file, n}, &v) == Error::kOk);
-  for (int i = 0; i < v.tensor_count; ++i)
-    if (v.specs[i].id == id) return static_cast<std::size_t>(v.bytes[i] - g_file);
-  return 0;
-}
+std::size_t offset_of(TensorId id, std::size_t n) { return test::tensor_offset(g_file, n, id); }
 Error parse(std::size_t n) {
   ModelView v;
   return parse_model(ByteSpan{g_file, n}, &v);
@@ -438,13 +427,7 @@ TEST_CASE("int8 model file: parses, binds, and refuses the float model types") {
   using Tiny = Capacity<2, 4, 4, 16, 8, 96>;  // latent capacity 8 < 16
   static JepaInt8Model<Tiny> tiny;
   CHECK(tiny.bind(v) == Error::kOverCapacity);
-  static std::uint8_t fbuf[64 * 1024];
-  const std::size_t fn = test::make_seeded_model(ModelKind::kJepa, test::small_jepa_dims(), 1, fbuf, sizeof fbuf);
-  ModelView fv;
-  REQUIRE(parse_model(ByteSpan{fbuf, fn}, &fv) == Error::kOk);
-  CHECK(g_model.bind(fv) == Error::kWrongModelKind);
-  CHECK(write_model(ModelKind::kJepaInt8, test::small_jepa_dims(), 1e-6f, 1e-5f, test::fill_seeded, nullptr, fbuf,
-                    sizeof fbuf, nullptr) == Error::kWrongModelKind);
+  test::check_refuses_float_file(g_model, ModelKind::kJepa, ModelKind::kJepaInt8, test::small_jepa_dims());
 }
 
 TEST_CASE("int8 model file: one named error per bad quantization value") {
@@ -528,74 +511,15 @@ TEST_CASE("int8 model file: one named error per bad quantization value") {
   CHECK(parse_model(ByteSpan{wide, ln}, &wv) == Error::kBadDimensions);
 }
 
-// The golden run: a seeded int8 model, integer-derived inputs and an integer plant, the
-// execution cycle for 8 replanning cycles. The hash covers every encoded latent, every
-// dream of every pool and every selection; all presets must reproduce it.
-// The seeded file with int16 weights (kFlagInt16Weights): w16 = 256 w8 + a seeded low
-// byte, bias x 256, pre-shift 8, so the activations stay in the seeded ranges and the
-// low bytes and the narrowing's rounding change every result.
-// With kFlagElementInputs the four input tables are seeded: offsets within +-0.25 (Q8.24),
-// steps giving the per-tensor inputs' ~8000 int16 steps per unit (2^8 more fractional bits).
-struct WideFromInt8 {
-  const ModelView* v;
-  Pcg32 rng;
-  std::uint32_t flags = kFlagInt16Weights;
-};
-void fill_wide(void* ctx, const TensorSpec& spec, void* dst) {
-  auto* c = static_cast<WideFromInt8*>(ctx);
-  const ModelView& v = *c->v;
-  const std::size_t count = static_cast<std::size_t>(spec.rows) * spec.cols;
-  if (spec.id == TensorId::kQObsInOffset || spec.id == TensorId::kQActInOffset) {
-    auto* off = static_cast<std::int32_t*>(dst);
-    for (std::size_t i = 0; i < count; ++i) off[i] = random_i32(c->rng, -(1 << 22), 1 << 22);
-    return;
-  }
-  if (spec.id == TensorId::kQObsInRq || spec.id == TensorId::kQActInRq) {
-    auto* rq = static_cast<std::int32_t*>(dst);
-    for (std::uint32_t i = 0; i < spec.rows; ++i) {
-      rq[2 * i] = test::seeded_multiplier(c->rng);
-      rq[2 * i + 1] = (spec.id == TensorId::kQObsInRq ? -11 : -12) - static_cast<std::int32_t>(c->rng.bounded(2));
-    }
-    return;
-  }
-  const TensorSpec* src = v.spec(spec.id);
-  const std::uint8_t* bytes = nullptr;
-  for (int i = 0; i < v.tensor_count; ++i)
-    if (v.specs[i].id == spec.id) bytes = v.bytes[i];
-  const char* name = tensor_name(spec.id);
-  if ((c->flags & kFlagInt16Weights) == 0) {
-    std::memcpy(dst, bytes, count * dtype_size(spec.dtype));
-  } else if (std::strstr(name, ".rq") != nullptr) {
-    auto* rq = static_cast<std::int32_t*>(dst);
-    const auto* r8 = reinterpret_cast<const std::int32_t*>(bytes);
-    for (std::uint32_t o = 0; o < spec.rows; ++o) {
-      rq[3 * o] = r8[2 * o];
-      rq[3 * o + 1] = r8[2 * o + 1];
-      rq[3 * o + 2] = 8;
-    }
-  } else if (spec.dtype == DType::kI16 && src->dtype == DType::kI8) {
-    auto* w = static_cast<std::int16_t*>(dst);
-    const auto* w8 = reinterpret_cast<const std::int8_t*>(bytes);
-    for (std::size_t i = 0; i < count; ++i) {
-      const std::int32_t v16 = w8[i] * 256 + random_i32(c->rng, -128, 127);
-      w[i] = static_cast<std::int16_t>(v16 < -32767 ? -32767 : (v16 > 32767 ? 32767 : v16));
-    }
-  } else if (std::strstr(name, ".b") != nullptr && std::strstr(name, "ln.") == nullptr && spec.cols == 1 &&
-             spec.dtype == DType::kI32 && spec.id != TensorId::kQParams) {
-    auto* b = static_cast<std::int32_t*>(dst);
-    const auto* b8 = reinterpret_cast<const std::int32_t*>(bytes);
-    for (std::size_t i = 0; i < count; ++i) b[i] = b8[i] * 256;
-  } else {
-    std::memcpy(dst, bytes, count * dtype_size(spec.dtype));
-  }
-}
+// The golden run (tests/support/golden_cycle.hpp) of a seeded int8 model: integer-derived
+// inputs and an integer plant, 8 replanning cycles; all presets must reproduce the hash.
+using test::fill_wide;
+using test::WideFromInt8;
 
 alignas(16) std::uint8_t g_wide_file[96 * 1024];
 
 template <class Model, class Cycle>
 std::uint32_t golden_run(Model& model, Cycle& cycle, int latent_bits, std::uint32_t layout_flags = 0) {
-  using L = typename Model::Latent;
-  constexpr int kN = 6, kH = 8, kS = 6, kObs = 12, kAct = 3;
   std::size_t n = test::make_int8_seeded_model(test::small_jepa_dims(), 77, g_file, sizeof g_file, latent_bits);
   REQUIRE(parse_model(ByteSpan{g_file, n}, &g_view) == Error::kOk);
   if (layout_flags != 0) {
@@ -609,66 +533,11 @@ std::uint32_t golden_run(Model& model, Cycle& cycle, int latent_bits, std::uint3
     REQUIRE((g_view.tensor_i32(TensorId::kQObsInRq) != nullptr) == ((layout_flags & kFlagElementInputs) != 0));
   }
   REQUIRE(model.bind(g_view) == Error::kOk);
-  CycleConfig c;
-  c.candidates = kN;
-  c.chunk_length = kH;
-  c.execution_horizon = kS;
-  c.inference_delay = 1;
-  REQUIRE(cycle.configure(c, &model) == Error::kOk);
-  Pcg32 rng(2026);
-  std::int32_t state[kObs];  // plant state in steps of 1/1024
-  for (std::int32_t& s : state) s = random_i32(rng, -1024, 1024);
-  static float chunks[kN * kH * kAct];
-  float obs[kObs];
-  std::uint32_t h = kFnvBasis;
-  int matched = 0, exact = 0, distinct = 0;
-  for (int t = 0; t < 8 * kS; ++t) {
-    for (int i = 0; i < kObs; ++i) obs[i] = static_cast<float>(state[i]) / 1024.0f;
-    cycle.begin_tick(obs);
-    h = fnv1a(h, cycle.observation_latent(), sizeof(L) * static_cast<std::size_t>(model.latent_dim()));
-    if (cycle.request_pending()) {
-      for (float& a : chunks) a = static_cast<float>(random_i32(rng, -1536, 1536)) / 1024.0f;
-      REQUIRE(cycle.submit(cycle.request().cycle, chunks, kN * kH * kAct) == Error::kOk);
-    }
-    const TickTelemetry& tel = cycle.end_tick();
-    if (tel.action_valid) {
-      ++matched;
-      // The cycle's choice is the exact integer argmin over the current phase.
-      const auto& pool = cycle.front();
-      std::int64_t best = INT64_MAX;
-      int best_n = 0;
-      for (int j = 0; j < kN; ++j) {
-        const std::int64_t d = q::squared_distance(cycle.observation_latent(), pool.latent(j, tel.pool_index),
-                                                   model.latent_dim());
-        if (d < best) {
-          best = d;
-          best_n = j;
-        }
-      }
-      exact += tel.chosen == best_n;
-      distinct += pool.latent(0, tel.pool_index)[0] != pool.latent(kN - 1, tel.pool_index)[0];
-    }
-    const std::int16_t chosen = tel.chosen;
-    h = fnv1a(h, &chosen, sizeof chosen);
-    if (tel.swapped) {
-      const auto& pool = cycle.front();
-      for (int k = 0; k < kH; ++k) h = fnv1a(h, pool.phase(k), sizeof(L) * kN * TestCaps::kMaxLatent);
-    }
-    // Integer plant: decay plus the executed action (read back as Q10) through a mix.
-    const float* a = cycle.action();
-    for (int i = 0; i < kObs; ++i) {
-      std::int32_t u = 0;
-      for (int j = 0; a != nullptr && j < kAct; ++j) u += ((i + 2 * j) % 5 - 2) * q::float_to_fixed(a[j], 10);
-      state[i] = state[i] * 7 / 8 + u / 4 + ((t + i) % 7) * 16 - 48;
-    }
-  }
+  const test::GoldenCounts g = test::golden_cycle<TestCaps>(model, cycle, 2026);
   std::printf("golden hash, int%d latent, int%d weights, layout flags 0x%x: 0x%08x (%d matched ticks, %d with distinct dreams)\n",
               latent_bits, (layout_flags & kFlagInt16Weights) != 0 ? 16 : 8, static_cast<unsigned>(layout_flags),
-              static_cast<unsigned>(h), matched, distinct);
-  CHECK(matched == 8 * kS - 1);
-  CHECK(exact == matched);
-  CHECK(distinct > matched / 2);  // the dreams really differ: the hash is not of a constant
-  return h;
+              static_cast<unsigned>(g.hash), g.matched, g.distinct);
+  return g.hash;
 }
 
 JepaInt16LatentModel<TestCaps> g_model16;

@@ -119,5 +119,65 @@ inline std::size_t make_int8_seeded_model(const ModelDims& dims, std::uint64_t s
   return e == Error::kOk ? written : 0;
 }
 
+// The seeded file with int16 weights (kFlagInt16Weights), from a parsed int8 file of
+// kind 4 or 5: w16 = 256 w8 + a seeded low byte, bias x 256, pre-shift 8, so the
+// activations stay in the seeded ranges and the low bytes and the narrowing's rounding
+// change every result.
+// With kFlagElementInputs the four input tables are seeded: offsets within +-0.25 (Q8.24),
+// steps giving the per-tensor inputs' ~8000 int16 steps per unit (2^8 more fractional bits).
+struct WideFromInt8 {
+  const ModelView* v;
+  Pcg32 rng;
+  std::uint32_t flags = kFlagInt16Weights;
+};
+inline void fill_wide(void* ctx, const TensorSpec& spec, void* dst) {
+  auto* c = static_cast<WideFromInt8*>(ctx);
+  const ModelView& v = *c->v;
+  const std::size_t count = static_cast<std::size_t>(spec.rows) * spec.cols;
+  if (spec.id == TensorId::kQObsInOffset || spec.id == TensorId::kQActInOffset) {
+    auto* off = static_cast<std::int32_t*>(dst);
+    for (std::size_t i = 0; i < count; ++i) off[i] = -(1 << 22) + static_cast<std::int32_t>(c->rng.bounded((1u << 23) + 1));
+    return;
+  }
+  if (spec.id == TensorId::kQObsInRq || spec.id == TensorId::kQActInRq) {
+    auto* rq = static_cast<std::int32_t*>(dst);
+    for (std::uint32_t i = 0; i < spec.rows; ++i) {
+      rq[2 * i] = seeded_multiplier(c->rng);
+      rq[2 * i + 1] = (spec.id == TensorId::kQObsInRq ? -11 : -12) - static_cast<std::int32_t>(c->rng.bounded(2));
+    }
+    return;
+  }
+  const TensorSpec* src = v.spec(spec.id);
+  const std::uint8_t* bytes = nullptr;
+  for (int i = 0; i < v.tensor_count; ++i)
+    if (v.specs[i].id == spec.id) bytes = v.bytes[i];
+  const char* name = tensor_name(spec.id);
+  if ((c->flags & kFlagInt16Weights) == 0) {
+    std::memcpy(dst, bytes, count * dtype_size(spec.dtype));
+  } else if (std::strstr(name, ".rq") != nullptr) {
+    auto* rq = static_cast<std::int32_t*>(dst);
+    const auto* r8 = reinterpret_cast<const std::int32_t*>(bytes);
+    for (std::uint32_t o = 0; o < spec.rows; ++o) {
+      rq[3 * o] = r8[2 * o];
+      rq[3 * o + 1] = r8[2 * o + 1];
+      rq[3 * o + 2] = 8;
+    }
+  } else if (spec.dtype == DType::kI16 && src->dtype == DType::kI8) {
+    auto* w = static_cast<std::int16_t*>(dst);
+    const auto* w8 = reinterpret_cast<const std::int8_t*>(bytes);
+    for (std::size_t i = 0; i < count; ++i) {
+      const std::int32_t v16 = w8[i] * 256 + (-128 + static_cast<std::int32_t>(c->rng.bounded(256)));
+      w[i] = static_cast<std::int16_t>(v16 < -32767 ? -32767 : (v16 > 32767 ? 32767 : v16));
+    }
+  } else if (std::strstr(name, ".b") != nullptr && std::strstr(name, "ln.") == nullptr && spec.cols == 1 &&
+             spec.dtype == DType::kI32 && spec.id != TensorId::kQParams) {
+    auto* b = static_cast<std::int32_t*>(dst);
+    const auto* b8 = reinterpret_cast<const std::int32_t*>(bytes);
+    for (std::size_t i = 0; i < count; ++i) b[i] = b8[i] * 256;
+  } else {
+    std::memcpy(dst, bytes, count * dtype_size(spec.dtype));
+  }
+}
+
 }  // namespace test
 }  // namespace dc
