@@ -383,13 +383,15 @@ int main(int argc, char** argv) {
   qz->add_option("--input-steps", qz_input_steps,
                  "Observation / action input steps: element (an offset and a step per element) or tensor (one step)")
       ->capture_default_str()->check(CLI::IsMember({"element", "tensor"}));
-  int qz_norm_bits = 15;
-  qz->add_option("--norm-bits", qz_norm_bits, "Normalised values in the norms: Q15 (64-bit x gamma) or Q11")
-      ->capture_default_str()->check(CLI::IsMember({11, 15}));
-  std::string qz_residual = "wide";
+  std::string qz_norm_bits = "auto";
+  qz->add_option("--norm-bits", qz_norm_bits,
+                 "Normalised values in the norms: 15 (Q15, 64-bit x gamma), 11, or auto (15 with 16-bit activations or latent)")
+      ->capture_default_str()->check(CLI::IsMember({"auto", "11", "15"}));
+  std::string qz_residual = "auto";
   qz->add_option("--residual", qz_residual,
-                 "Predictor residual pred(.) + z: wide (int32, 4x finer than pred's own step) or narrow (int16)")
-      ->capture_default_str()->check(CLI::IsMember({"wide", "narrow"}));
+                 "Predictor residual pred(.) + z: wide (int32, 4x finer than pred's own step, where it fits), narrow "
+                 "(int16), or auto (wide with a 16-bit latent)")
+      ->capture_default_str()->check(CLI::IsMember({"auto", "wide", "narrow"}));
   int qz_diag_bits = 0;
   std::string qz_diag_layers = "all";
   qz->add_option("--diagnose-weights", qz_diag_bits,
@@ -407,8 +409,9 @@ int main(int argc, char** argv) {
     DemoSet calib;
     std::string error;
     qz_opt.element_inputs = qz_input_steps == "element";
-    qz_opt.norm_q15 = qz_norm_bits == 15;
-    qz_opt.wide_residual = qz_residual == "wide";
+    using Choice = dc::quant::QuantizeOptions::Choice;
+    qz_opt.norm_q15 = qz_norm_bits == "auto" ? Choice::kAuto : (qz_norm_bits == "15" ? Choice::kOn : Choice::kOff);
+    qz_opt.wide_residual = qz_residual == "auto" ? Choice::kAuto : (qz_residual == "wide" ? Choice::kOn : Choice::kOff);
     if (!dc::train::load_model_file(qz_in, &fm, &error)) fail(qz_in + ": " + error);
     if (!read_demos(qz_calib, &calib, &error)) fail(qz_calib + ": " + error);
     nlohmann::json meta = {{"quantized_from", qz_in}, {"calibration", qz_calib}, {"calibration_steps", calib.observations.size() / static_cast<std::size_t>(std::max(1, calib.obs_dim))}};
@@ -425,7 +428,10 @@ int main(int argc, char** argv) {
     std::printf("%s: %zu bytes (float model %zu bytes), latent step %.6g, %zu encode + %zu dream calibration samples, %d saturated multipliers, %d coarsened weight channels, %s residual\n",
                 qz_out.c_str(), bytes.size(), fm.size, rep.latent_scale, rep.encode_samples, rep.predict_samples,
                 rep.saturated_multipliers, rep.coarsened_channels,
-                rep.wide_residual ? "wide" : (qz_opt.wide_residual ? "narrow (the wide sum would not fit)" : "narrow"));
+                rep.wide_residual ? "wide"
+                : (qz_opt.wide_residual == Choice::kOn || (qz_opt.wide_residual == Choice::kAuto && qz_opt.latent_bits == 16))
+                    ? "narrow (the wide sum would not fit)"
+                    : "narrow");
     if (!qz_heldout.empty()) {
       DemoSet held;
       if (!read_demos(qz_heldout, &held, &error)) fail(qz_heldout + ": " + error);

@@ -194,7 +194,9 @@ bool quantize_jepa(const ModelView& fm, const sim::DemoSet& calib, const Quantiz
   // Wide only where the sum fits its int32 range (|r| < 2^18 steps of s_p / 4): a predictor
   // whose output is small against z (EB-JEPA) keeps the narrow residual.
   const double s_p_wide = step_of(c.pred_out, 32767, 1.25, pc);
-  rep.wide_residual = opt.wide_residual && s_vp * 32767.0 / (s_p_wide / (1 << q::kWideResidualShift)) < q::kWideResidualMax;
+  const bool wide_wanted = opt.wide_residual == QuantizeOptions::Choice::kOn ||
+                           (opt.wide_residual == QuantizeOptions::Choice::kAuto && opt.latent_bits == 16);
+  rep.wide_residual = wide_wanted && s_vp * 32767.0 / (s_p_wide / (1 << q::kWideResidualShift)) < q::kWideResidualMax;
   const double s_p = rep.wide_residual ? s_p_wide : s_vp;
   const double s_r = rep.wide_residual ? s_p / (1 << q::kWideResidualShift) : s_vp;
   b.linear(m.pred2, TensorId::kQPredRq2, s_a, s_p);
@@ -205,7 +207,9 @@ bool quantize_jepa(const ModelView& fm, const sim::DemoSet& calib, const Quantiz
   std::memcpy(&bits, &zf, sizeof bits);
   b.qp[kQpLatentScaleBits] = static_cast<std::int32_t>(bits);
 
-  b.layout_flags = (opt.element_inputs ? kFlagElementInputs : 0u) | (opt.norm_q15 ? kFlagNormQ15 : 0u) |
+  const bool q15 = opt.norm_q15 == QuantizeOptions::Choice::kOn ||
+                   (opt.norm_q15 == QuantizeOptions::Choice::kAuto && (opt.activation_bits == 16 || opt.latent_bits == 16));
+  b.layout_flags = (opt.element_inputs ? kFlagElementInputs : 0u) | (q15 ? kFlagNormQ15 : 0u) |
                    (rep.wide_residual ? kFlagWideResidual : 0u);
   if (!write_quantized(ModelKind::kJepaInt8, fm, b, metadata_json, file, &rep, error)) return false;
   rep.latent_scale = s_z;

@@ -31,16 +31,20 @@ struct QuantizeOptions {
   // Activation domains' steps from this percentile of |value| over the calibration
   // samples (100: the maximum). The latent keeps its maximum (one grid for every dream).
   double calib_percentile = 100.0;
+  // A layout option's setting: kAuto takes it where it pays (see each option).
+  enum class Choice { kAuto, kOn, kOff };
   // Per-element input steps (kFlagElementInputs): each observation and action element
   // gets its own offset (the middle of its calibrated range) and step (3 x its half range
   // / 32767), folded into the first Linear's columns and bias; else one step per tensor.
   bool element_inputs = true;
-  // Norms in Q15 with a 64-bit n x gamma (kFlagNormQ15); else Q11 in 32 bits.
-  bool norm_q15 = true;
+  // Norms in Q15 with a 64-bit n x gamma (kFlagNormQ15); else Q11 in 32 bits. Auto: with
+  // int16 activations or an int16 latent (int8 outputs gain nothing from it, and Q15
+  // norms run the reference kernels).
+  Choice norm_q15 = Choice::kAuto;
   // The predictor's output in its own int16 step and pred(.) + z in int32, 4x finer, into
   // the LayerNorm (kFlagWideResidual) where the sum fits (2^18 of those steps); else both
-  // rounded to the LayerNorm's int16 input.
-  bool wide_residual = true;
+  // rounded to the LayerNorm's int16 input. Auto: with an int16 latent.
+  Choice wide_residual = Choice::kAuto;
 };
 
 struct QuantizeReport {

@@ -34,7 +34,9 @@ void check_model(const char* wm, int latent_bits = 8, int activation_bits = 8, d
   opt.latent_bits = latent_bits;
   opt.activation_bits = activation_bits;
   opt.weight_bits = weight_bits;
-  opt.element_inputs = opt.norm_q15 = opt.wide_residual = element_inputs;  // kind 4 only
+  using Choice = quant::QuantizeOptions::Choice;
+  opt.element_inputs = element_inputs;  // kind 4 only, as the two below
+  opt.norm_q15 = opt.wide_residual = element_inputs ? Choice::kAuto : Choice::kOff;
   const auto quantize = rssm ? quant::quantize_rssm : quant::quantize_jepa;
   INFO(error);
   REQUIRE(quantize(fm.view, calib, opt, "{}", &a, &rep, &error));
@@ -50,15 +52,17 @@ void check_model(const char* wm, int latent_bits = 8, int activation_bits = 8, d
   REQUIRE(quant::measure_agreement(fm.view, qv, pm.view, held, 10, 1, &ar, &error));
   const double agree = static_cast<double>(ar.agreeing) / static_cast<double>(ar.ticks);
   // Layout flags: kind 4's per the options, kind 5 only the weight width.
-  const std::uint32_t jepa_flags = (element_inputs ? kFlagElementInputs | kFlagNormQ15 : 0u) |
+  // Auto: Q15 norms with 16-bit activations or latent, the wide residual with a 16-bit latent.
+  const bool q15 = element_inputs && (activation_bits == 16 || latent_bits == 16);
+  const std::uint32_t jepa_flags = (element_inputs ? kFlagElementInputs : 0u) | (q15 ? kFlagNormQ15 : 0u) |
                                    (rep.wide_residual ? kFlagWideResidual : 0u);
   CHECK((qv.flags & kInt8LayoutFlags) == ((weight_bits == 16 ? kFlagInt16Weights : 0u) | (rssm ? 0u : jepa_flags)));
   // The wide residual fits the LeWM (and is taken); EB-JEPA's small predictor output does not.
-  CHECK(rep.wide_residual == (element_inputs && std::string(wm) == "lewm"));
+  CHECK(rep.wide_residual == (element_inputs && latent_bits == 16 && std::string(wm) == "lewm"));
   std::printf("%s int8 (latent %d, activations %d, weights %d bits, %s inputs, Q%d norms) vs float, N = 10, %zu held-out ticks: same choice %.1f %% (float on the latent grid %.1f %%; clear-margin ticks %.1f %%); "
               "latent relative error encode %.4f, dreams 1 step %.4f, %d steps %.4f\n",
               wm, latent_bits, activation_bits, weight_bits, rssm ? "tensor" : (element_inputs ? "element" : "tensor"),
-              !rssm && element_inputs ? 15 : 11, ar.ticks, 100.0 * agree, 100.0 * static_cast<double>(ar.grid_agreeing) / static_cast<double>(ar.ticks),
+              !rssm && q15 ? 15 : 11, ar.ticks, 100.0 * agree, 100.0 * static_cast<double>(ar.grid_agreeing) / static_cast<double>(ar.ticks),
               100.0 * static_cast<double>(ar.clear_agreeing) / static_cast<double>(ar.clear_ticks),
               ar.encode_rel_error, ar.dream_rel_error_first, ar.chunk - 1, ar.dream_rel_error_last);
   CHECK(ar.ticks > 300);
