@@ -282,6 +282,26 @@ DC_Q_AVX2 inline __m256i silu_lut8(__m256i t, const std::int16_t* lut, std::int3
   return clamp8(rounding_divide_by_pot8(v, 8 + frac_bits), -out_max, out_max);
 }
 
+// normalised_times_gamma on eight lanes. Q15: the 64-bit products of the even and the odd
+// lanes rounded by rounding_narrow_i64(., 4); the results fit int32 (|n| <= 65535 x 16,
+// |gamma| <= 32767), so the low half of a logical 64-bit shift holds the arithmetic one.
+DC_Q_AVX2 inline __m256i narrow4_i64(__m256i v) {
+  const __m256i neg = _mm256_cmpgt_epi64(_mm256_setzero_si256(), v);  // -1 where v < 0
+  const __m256i threshold = _mm256_sub_epi64(_mm256_set1_epi64x(7), neg);
+  const __m256i remainder = _mm256_and_si256(v, _mm256_set1_epi64x(15));
+  return _mm256_sub_epi64(_mm256_srli_epi64(v, 4), _mm256_cmpgt_epi64(remainder, threshold));
+}
+template <int kFracBits>  // a template parameter: no branch in the element loops
+DC_Q_AVX2 inline __m256i normalised_times_gamma8(__m256i x, const QuantizedMultiplier& r, __m256i gamma) {
+  if (kFracBits == kNormFracBits)
+    return _mm256_mullo_epi32(clamp8(mbqm8(x, r.multiplier, r.shift + kNormFracBits), -65535, 65535), gamma);
+  constexpr int kExtra = kNormFracBitsFine - kNormFracBits;
+  const __m256i n = clamp8(mbqm8(x, r.multiplier, r.shift + kNormFracBitsFine), -(65535 << kExtra), 65535 << kExtra);
+  const __m256i even = narrow4_i64(_mm256_mul_epi32(n, gamma));
+  const __m256i odd = narrow4_i64(_mm256_mul_epi32(_mm256_srli_epi64(n, 32), _mm256_srli_epi64(gamma, 32)));
+  return _mm256_blend_epi32(even, _mm256_slli_epi64(odd, 32), 0xAA);
+}
+
 DC_Q_AVX2 inline __m256i load8_i16(const std::int16_t* p) {
   return _mm256_cvtepi16_epi32(_mm_loadu_si128(reinterpret_cast<const __m128i*>(p)));
 }
@@ -313,6 +333,7 @@ DC_Q_AVX2 inline std::int64_t sum_squares(const std::int16_t* x, int dim, int* d
   return x86::hsum_wide_avx2(hi, lo);
 }
 
+template <int kFracBits>
 DC_Q_AVX2 void rms_norm_silu_avx2(std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
                                   const NormParams& p, const std::int16_t* lut) {
   const int end = dim / 8 * 8;
@@ -322,22 +343,20 @@ DC_Q_AVX2 void rms_norm_silu_avx2(std::int16_t* X, int ldx, int n, int dim, cons
     std::int64_t ss = sum_squares(x, dim, &i0);
     for (int i = i0; i < dim; ++i) ss += static_cast<std::int32_t>(x[i]) * x[i];
     const QuantizedMultiplier inv = reciprocal_sqrt(ss / dim + p.eps);
-    const int norm_shift = inv.shift + kNormFracBits;
     for (int i = 0; i < end; i += 8) {
-      const __m256i nq = clamp8(mbqm8(load8_i16(x + i), inv.multiplier, norm_shift), -65535, 65535);
-      const __m256i t = mbqm8(_mm256_mullo_epi32(nq, load8_i16(gamma + i)), p.gamma_multiplier, p.gamma_shift);
+      const __m256i ng = normalised_times_gamma8<kFracBits>(load8_i16(x + i), inv, load8_i16(gamma + i));
+      const __m256i t = mbqm8(ng, p.gamma_multiplier, p.gamma_shift);
       store8_i16(x + i, silu_lut8(t, lut, p.lut_frac_bits, p.out_max));
     }
     for (int i = end; i < dim; ++i) {
-      const std::int32_t nq =
-          clamp_i32(multiply_by_quantized_multiplier(x[i], inv.multiplier, norm_shift), -65535, 65535);
-      const std::int32_t t = multiply_by_quantized_multiplier(nq * gamma[i], p.gamma_multiplier, p.gamma_shift);
+      const std::int32_t ng = normalised_times_gamma(x[i], inv, gamma[i], p.norm_frac_bits);
+      const std::int32_t t = multiply_by_quantized_multiplier(ng, p.gamma_multiplier, p.gamma_shift);
       x[i] = static_cast<std::int16_t>(silu_lut(t, lut, p.lut_frac_bits, p.out_max));
     }
   }
 }
 
-template <class Out>
+template <int kFracBits, class Out>
 DC_Q_AVX2 void layer_norm_avx2(const std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
                                const std::int32_t* beta, const NormParams& p, Out* Y, int ldy,
                                std::int32_t out_max) {
@@ -364,12 +383,11 @@ DC_Q_AVX2 void layer_norm_avx2(const std::int16_t* X, int ldx, int n, int dim, c
       ss += d * d;
     }
     const QuantizedMultiplier inv = reciprocal_sqrt(ss / dim + p.eps);
-    const int norm_shift = inv.shift + kNormFracBits;
     const __m256i maxv = _mm256_set1_epi32(out_max), minv = _mm256_set1_epi32(-out_max);
     for (int i = 0; i < end; i += 8) {
       const __m256i d = _mm256_sub_epi32(_mm256_mullo_epi32(load8_i16(x + i), dimv), sumv);
-      const __m256i nq = clamp8(mbqm8(d, inv.multiplier, norm_shift), -65535, 65535);
-      const __m256i v = mbqm8(_mm256_mullo_epi32(nq, load8_i16(gamma + i)), p.gamma_multiplier, p.gamma_shift);
+      const __m256i ng = normalised_times_gamma8<kFracBits>(d, inv, load8_i16(gamma + i));
+      const __m256i v = mbqm8(ng, p.gamma_multiplier, p.gamma_shift);
       const __m256i b = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(beta + i));
       // saturate_i32(v + b) then clamp: where the 32-bit sum wraps (v and b of one sign,
       // the sum of the other) the true sum is beyond int32, so the clamp's bound of v's sign.
@@ -379,9 +397,8 @@ DC_Q_AVX2 void layer_norm_avx2(const std::int16_t* X, int ldx, int n, int dim, c
       store8(y + i, _mm256_blendv_epi8(clamp8(s, -out_max, out_max), bound, _mm256_srai_epi32(wrapped, 31)));
     }
     for (int i = end; i < dim; ++i) {
-      const std::int32_t d = x[i] * dim - sum;
-      const std::int32_t nq = clamp_i32(multiply_by_quantized_multiplier(d, inv.multiplier, norm_shift), -65535, 65535);
-      const std::int32_t v = multiply_by_quantized_multiplier(nq * gamma[i], p.gamma_multiplier, p.gamma_shift);
+      const std::int32_t ng = normalised_times_gamma(x[i] * dim - sum, inv, gamma[i], p.norm_frac_bits);
+      const std::int32_t v = multiply_by_quantized_multiplier(ng, p.gamma_multiplier, p.gamma_shift);
       y[i] = static_cast<Out>(clamp_i32(saturate_i32(static_cast<std::int64_t>(v) + beta[i]), -out_max, out_max));
     }
   }
@@ -427,24 +444,27 @@ const char* norm_variant() { return norms_have_avx2() ? "avx2" : "reference"; }
 
 void rms_norm_silu(std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma, const NormParams& p,
                    const std::int16_t* lut) {
-  if (norms_have_avx2() && p.norm_frac_bits == kNormFracBits)  // Q15 norms: the reference
-    rms_norm_silu_avx2(X, ldx, n, dim, gamma, p, lut);
+  if (norms_have_avx2())
+    p.norm_frac_bits == kNormFracBits ? rms_norm_silu_avx2<kNormFracBits>(X, ldx, n, dim, gamma, p, lut)
+                                      : rms_norm_silu_avx2<kNormFracBitsFine>(X, ldx, n, dim, gamma, p, lut);
   else
     rms_norm_silu_reference(X, ldx, n, dim, gamma, p, lut);
 }
 
 void layer_norm(const std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
                 const std::int32_t* beta, const NormParams& p, std::int8_t* Y, int ldy) {
-  if (norms_have_avx2() && p.norm_frac_bits == kNormFracBits)
-    layer_norm_avx2(X, ldx, n, dim, gamma, beta, p, Y, ldy, 127);
+  if (norms_have_avx2())
+    p.norm_frac_bits == kNormFracBits ? layer_norm_avx2<kNormFracBits>(X, ldx, n, dim, gamma, beta, p, Y, ldy, 127)
+                                      : layer_norm_avx2<kNormFracBitsFine>(X, ldx, n, dim, gamma, beta, p, Y, ldy, 127);
   else
     layer_norm_reference(X, ldx, n, dim, gamma, beta, p, Y, ldy);
 }
 
 void layer_norm(const std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
                 const std::int32_t* beta, const NormParams& p, std::int16_t* Y, int ldy) {
-  if (norms_have_avx2() && p.norm_frac_bits == kNormFracBits)
-    layer_norm_avx2(X, ldx, n, dim, gamma, beta, p, Y, ldy, 32767);
+  if (norms_have_avx2())
+    p.norm_frac_bits == kNormFracBits ? layer_norm_avx2<kNormFracBits>(X, ldx, n, dim, gamma, beta, p, Y, ldy, 32767)
+                                      : layer_norm_avx2<kNormFracBitsFine>(X, ldx, n, dim, gamma, beta, p, Y, ldy, 32767);
   else
     layer_norm_reference(X, ldx, n, dim, gamma, beta, p, Y, ldy);
 }

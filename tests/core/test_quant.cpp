@@ -267,6 +267,22 @@ TEST_CASE("RMSNorm and LayerNorm in fixed point against double") {
   }
 }
 
+// 64 random gammas and betas (+-100) and the constants of a LayerNorm whose normalised
+// unit x the largest gamma is ~16000 int16 output steps (an int16 latent).
+namespace {
+q::NormParams random_layer_norm(Pcg32& rng, std::int16_t* g, std::int32_t* beta) {
+  for (int i = 0; i < 64; ++i) {
+    g[i] = static_cast<std::int16_t>(random_i32(rng, -32767, 32767));
+    beta[i] = random_i32(rng, -100, 100);
+  }
+  q::NormParams p;
+  p.eps = random_i32(rng, 0, 10);
+  p.gamma_multiplier = q::kMinMultiplier + static_cast<std::int32_t>(rng.next() >> 2);
+  p.gamma_shift = -12;
+  return p;
+}
+}  // namespace
+
 TEST_CASE("LayerNorm with Q15 normalised values: within a step of double at int16 outputs, where Q11 is not") {
   // A normalised unit x the largest gamma is ~16000 int16 output steps (an int16 latent):
   // Q11 rounds n to 1/2048 before the product, up to ~4 steps of error; Q15 rounds after.
@@ -279,14 +295,7 @@ TEST_CASE("LayerNorm with Q15 normalised values: within a step of double at int1
   for (int t = 0; t < 40; ++t) {
     const std::int32_t amp = random_i32(rng, 2000, 30000);
     for (int i = 0; i < n * 64; ++i) x[i] = static_cast<std::int16_t>(random_i32(rng, -amp, amp));
-    for (int i = 0; i < 64; ++i) {
-      g[i] = static_cast<std::int16_t>(random_i32(rng, -32767, 32767));
-      beta[i] = random_i32(rng, -100, 100);
-    }
-    q::NormParams p;
-    p.eps = random_i32(rng, 0, 10);
-    p.gamma_multiplier = q::kMinMultiplier + static_cast<std::int32_t>(rng.next() >> 2);
-    p.gamma_shift = -12;
+    q::NormParams p = random_layer_norm(rng, g, beta);
     const double gscale = p.gamma_multiplier / 2147483648.0 * std::ldexp(1.0, p.gamma_shift) * 2048.0;
     q::layer_norm_reference(x, 64, n, dim, g, beta, p, y11, 64);
     p.norm_frac_bits = q::kNormFracBitsFine;
@@ -581,14 +590,7 @@ TEST_CASE("wide residual: LayerNorm of int32 rows equals the int16 one on int16 
     for (int i = 0; i < n * 64; ++i) x[i] = static_cast<std::int16_t>(random_i32(rng, -32767, 32767));
     for (int row = 0; row < n; ++row)
       for (int i = 0; i < dim; ++i) x32[row * 64 + i] = x[row * 64 + i];
-    for (int i = 0; i < 64; ++i) {
-      g[i] = static_cast<std::int16_t>(random_i32(rng, -32767, 32767));
-      beta[i] = random_i32(rng, -100, 100);
-    }
-    q::NormParams p;
-    p.eps = random_i32(rng, 0, 10);
-    p.gamma_multiplier = q::kMinMultiplier + static_cast<std::int32_t>(rng.next() >> 2);
-    p.gamma_shift = -12;
+    q::NormParams p = random_layer_norm(rng, g, beta);
     p.norm_frac_bits = t % 2 == 0 ? q::kNormFracBitsFine : q::kNormFracBits;
     q::layer_norm_reference(x, 64, n, dim, g, beta, p, y16, 64);
     q::layer_norm_wide(x32, 64, n, dim, g, beta, p, yw, 64);
