@@ -187,20 +187,20 @@ void add_residual_wide_impl(const std::int16_t* p, const Z* z, int dim, std::int
 }
 }  // namespace
 
-void add_residual_wide(const std::int16_t* p, const std::int8_t* z, int dim, std::int32_t m, std::int32_t shift,
-                       std::int32_t* r) {
+void add_residual_wide_reference(const std::int16_t* p, const std::int8_t* z, int dim, std::int32_t m,
+                                 std::int32_t shift, std::int32_t* r) {
   add_residual_wide_impl(p, z, dim, m, shift, r);
 }
-void add_residual_wide(const std::int16_t* p, const std::int16_t* z, int dim, std::int32_t m, std::int32_t shift,
-                       std::int32_t* r) {
+void add_residual_wide_reference(const std::int16_t* p, const std::int16_t* z, int dim, std::int32_t m,
+                                 std::int32_t shift, std::int32_t* r) {
   add_residual_wide_impl(p, z, dim, m, shift, r);
 }
-void layer_norm_wide(const std::int32_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
-                     const std::int32_t* beta, const NormParams& p, std::int8_t* Y, int ldy) {
+void layer_norm_wide_reference(const std::int32_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
+                               const std::int32_t* beta, const NormParams& p, std::int8_t* Y, int ldy) {
   layer_norm_impl(X, ldx, n, dim, gamma, beta, p, Y, ldy, 127);
 }
-void layer_norm_wide(const std::int32_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
-                     const std::int32_t* beta, const NormParams& p, std::int16_t* Y, int ldy) {
+void layer_norm_wide_reference(const std::int32_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
+                               const std::int32_t* beta, const NormParams& p, std::int16_t* Y, int ldy) {
   layer_norm_impl(X, ldx, n, dim, gamma, beta, p, Y, ldy, 32767);
 }
 
@@ -356,13 +356,20 @@ DC_Q_AVX2 void rms_norm_silu_avx2(std::int16_t* X, int ldx, int n, int dim, cons
   }
 }
 
-template <int kFracBits, class Out>
-DC_Q_AVX2 void layer_norm_avx2(const std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
+DC_Q_AVX2 inline __m256i load8_in(const std::int16_t* p) { return load8_i16(p); }
+DC_Q_AVX2 inline __m256i load8_in(const std::int32_t* p) {
+  return _mm256_loadu_si256(reinterpret_cast<const __m256i*>(p));
+}
+
+// In: int16 rows, or the wide residual's int32 rows (|x| <= 2^18, dim <= 256): in both
+// d = dim x - sum stays below 2^27, as the reference's bounds.
+template <int kFracBits, class In, class Out>
+DC_Q_AVX2 void layer_norm_avx2(const In* X, int ldx, int n, int dim, const std::int16_t* gamma,
                                const std::int32_t* beta, const NormParams& p, Out* Y, int ldy,
                                std::int32_t out_max) {
   const int end = dim / 8 * 8;
   for (int r = 0; r < n; ++r) {
-    const std::int16_t* x = X + static_cast<long>(r) * ldx;
+    const In* x = X + static_cast<long>(r) * ldx;
     Out* y = Y + static_cast<long>(r) * ldy;
     std::int32_t sum = 0;
     for (int i = 0; i < dim; ++i) sum += x[i];
@@ -370,7 +377,7 @@ DC_Q_AVX2 void layer_norm_avx2(const std::int16_t* X, int ldx, int n, int dim, c
     const __m256i dimv = _mm256_set1_epi32(dim), sumv = _mm256_set1_epi32(sum);
     __m256i acc = _mm256_setzero_si256();
     for (int i = 0; i < end; i += 8) {
-      const __m256i d = _mm256_sub_epi32(_mm256_mullo_epi32(load8_i16(x + i), dimv), sumv);
+      const __m256i d = _mm256_sub_epi32(_mm256_mullo_epi32(load8_in(x + i), dimv), sumv);
       acc = _mm256_add_epi64(acc, _mm256_mul_epi32(d, d));
       const __m256i dh = _mm256_srli_epi64(d, 32);
       acc = _mm256_add_epi64(acc, _mm256_mul_epi32(dh, dh));
@@ -385,7 +392,7 @@ DC_Q_AVX2 void layer_norm_avx2(const std::int16_t* X, int ldx, int n, int dim, c
     const QuantizedMultiplier inv = reciprocal_sqrt(ss / dim + p.eps);
     const __m256i maxv = _mm256_set1_epi32(out_max), minv = _mm256_set1_epi32(-out_max);
     for (int i = 0; i < end; i += 8) {
-      const __m256i d = _mm256_sub_epi32(_mm256_mullo_epi32(load8_i16(x + i), dimv), sumv);
+      const __m256i d = _mm256_sub_epi32(_mm256_mullo_epi32(load8_in(x + i), dimv), sumv);
       const __m256i ng = normalised_times_gamma8<kFracBits>(d, inv, load8_i16(gamma + i));
       const __m256i v = mbqm8(ng, p.gamma_multiplier, p.gamma_shift);
       const __m256i b = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(beta + i));
@@ -418,6 +425,18 @@ DC_Q_AVX2 void add_requantized_avx2(std::int16_t* y, const Z* z, int dim, std::i
     store8_i16(y + i, clamp8(v, -32767, 32767));
   }
   add_requantized_impl(y + end, z + end, dim - end, m, shift);
+}
+
+template <class Z>
+DC_Q_AVX2 void add_residual_wide_avx2(const std::int16_t* p, const Z* z, int dim, std::int32_t m, std::int32_t shift,
+                                      std::int32_t* r) {
+  const int end = dim / 8 * 8;
+  for (int i = 0; i < end; i += 8) {
+    const __m256i zq = clamp8(mbqm8(load8(z + i), m, shift), -kWideResidualMax, kWideResidualMax);
+    const __m256i v = _mm256_add_epi32(_mm256_slli_epi32(load8_i16(p + i), kWideResidualShift), zq);
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(r + i), clamp8(v, -kWideResidualMax, kWideResidualMax));
+  }
+  add_residual_wide_impl(p + end, z + end, dim - end, m, shift, r + end);
 }
 
 bool norms_have_avx2() {
@@ -469,6 +488,39 @@ void layer_norm(const std::int16_t* X, int ldx, int n, int dim, const std::int16
     layer_norm_reference(X, ldx, n, dim, gamma, beta, p, Y, ldy);
 }
 
+void add_residual_wide(const std::int16_t* p, const std::int8_t* z, int dim, std::int32_t m, std::int32_t shift,
+                       std::int32_t* r) {
+  if (norms_have_avx2())
+    add_residual_wide_avx2(p, z, dim, m, shift, r);
+  else
+    add_residual_wide_reference(p, z, dim, m, shift, r);
+}
+void add_residual_wide(const std::int16_t* p, const std::int16_t* z, int dim, std::int32_t m, std::int32_t shift,
+                       std::int32_t* r) {
+  if (norms_have_avx2())
+    add_residual_wide_avx2(p, z, dim, m, shift, r);
+  else
+    add_residual_wide_reference(p, z, dim, m, shift, r);
+}
+template <class Out>
+void layer_norm_wide_dispatch(const std::int32_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
+                              const std::int32_t* beta, const NormParams& p, Out* Y, int ldy, std::int32_t out_max) {
+  if (!norms_have_avx2())
+    layer_norm_wide_reference(X, ldx, n, dim, gamma, beta, p, Y, ldy);
+  else if (p.norm_frac_bits == kNormFracBits)
+    layer_norm_avx2<kNormFracBits>(X, ldx, n, dim, gamma, beta, p, Y, ldy, out_max);
+  else
+    layer_norm_avx2<kNormFracBitsFine>(X, ldx, n, dim, gamma, beta, p, Y, ldy, out_max);
+}
+void layer_norm_wide(const std::int32_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
+                     const std::int32_t* beta, const NormParams& p, std::int8_t* Y, int ldy) {
+  layer_norm_wide_dispatch(X, ldx, n, dim, gamma, beta, p, Y, ldy, 127);
+}
+void layer_norm_wide(const std::int32_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
+                     const std::int32_t* beta, const NormParams& p, std::int16_t* Y, int ldy) {
+  layer_norm_wide_dispatch(X, ldx, n, dim, gamma, beta, p, Y, ldy, 32767);
+}
+
 }  // namespace q
 }  // namespace dc
 
@@ -499,6 +551,23 @@ void layer_norm(const std::int16_t* X, int ldx, int n, int dim, const std::int16
 void layer_norm(const std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
                 const std::int32_t* beta, const NormParams& p, std::int16_t* Y, int ldy) {
   layer_norm_reference(X, ldx, n, dim, gamma, beta, p, Y, ldy);
+}
+
+void add_residual_wide(const std::int16_t* p, const std::int8_t* z, int dim, std::int32_t m, std::int32_t shift,
+                       std::int32_t* r) {
+  add_residual_wide_reference(p, z, dim, m, shift, r);
+}
+void add_residual_wide(const std::int16_t* p, const std::int16_t* z, int dim, std::int32_t m, std::int32_t shift,
+                       std::int32_t* r) {
+  add_residual_wide_reference(p, z, dim, m, shift, r);
+}
+void layer_norm_wide(const std::int32_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
+                     const std::int32_t* beta, const NormParams& p, std::int8_t* Y, int ldy) {
+  layer_norm_wide_reference(X, ldx, n, dim, gamma, beta, p, Y, ldy);
+}
+void layer_norm_wide(const std::int32_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
+                     const std::int32_t* beta, const NormParams& p, std::int16_t* Y, int ldy) {
+  layer_norm_wide_reference(X, ldx, n, dim, gamma, beta, p, Y, ldy);
 }
 
 }  // namespace q

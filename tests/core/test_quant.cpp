@@ -367,6 +367,50 @@ TEST_CASE("RMSNorm + SiLU and LayerNorm: the build's twins equal the references 
   }
 }
 
+TEST_CASE("wide residual: the build's twins equal the references bit for bit") {
+  Pcg32 rng(63);
+  const int dims[] = {1, 7, 8, 13, 64, 128, 130};
+  static std::int16_t p16[4 * 136], g[136], y16[4 * 136], y16r[4 * 136], z16[136];
+  static std::int8_t y8[4 * 136], y8r[4 * 136], z8[136];
+  static std::int32_t x[4 * 136], beta[136], r[136], rr[136];
+  for (int t = 0; t < 200; ++t) {
+    const int dim = dims[t % 7], n = 1 + t % 4;
+    // Rows up to the wide residual's +-2^18, or at its ends (t % 5 == 1).
+    for (int i = 0; i < 4 * 136; ++i)
+      x[i] = t % 5 == 1 ? (rng.bounded(2) != 0 ? q::kWideResidualMax : -q::kWideResidualMax)
+                        : random_i32(rng, -q::kWideResidualMax, q::kWideResidualMax);
+    for (int i = 0; i < 136; ++i) {
+      g[i] = static_cast<std::int16_t>(random_i32(rng, -32767, 32767));
+      beta[i] = random_i32(rng, -40000, 40000);
+      p16[i] = static_cast<std::int16_t>(random_i32(rng, -32767, 32767));
+      z16[i] = static_cast<std::int16_t>(random_i32(rng, -32767, 32767));
+      z8[i] = static_cast<std::int8_t>(random_i32(rng, -127, 127));
+    }
+    q::NormParams p;
+    p.eps = random_i32(rng, 0, 1000);
+    p.gamma_multiplier = q::kMinMultiplier + static_cast<std::int32_t>(rng.next() >> 2);
+    p.gamma_shift = random_i32(rng, -28, 2);
+    p.norm_frac_bits = t % 2 == 0 ? q::kNormFracBitsFine : q::kNormFracBits;
+    q::layer_norm_wide(x, 136, n, dim, g, beta, p, y16, 136);
+    q::layer_norm_wide_reference(x, 136, n, dim, g, beta, p, y16r, 136);
+    q::layer_norm_wide(x, 136, n, dim, g, beta, p, y8, 136);
+    q::layer_norm_wide_reference(x, 136, n, dim, g, beta, p, y8r, 136);
+    for (int row = 0; row < n; ++row)
+      for (int i = 0; i < dim; ++i) {
+        REQUIRE(y16[row * 136 + i] == y16r[row * 136 + i]);
+        REQUIRE(y8[row * 136 + i] == y8r[row * 136 + i]);
+      }
+    const std::int32_t m = q::kMinMultiplier + static_cast<std::int32_t>(rng.next() >> 2);
+    const std::int32_t sh = random_i32(rng, -12, 8);  // both branches, and the clamp
+    q::add_residual_wide(p16, z16, dim, m, sh, r);
+    q::add_residual_wide_reference(p16, z16, dim, m, sh, rr);
+    for (int i = 0; i < dim; ++i) REQUIRE(r[i] == rr[i]);
+    q::add_residual_wide(p16, z8, dim, m, sh, r);
+    q::add_residual_wide_reference(p16, z8, dim, m, sh, rr);
+    for (int i = 0; i < dim; ++i) REQUIRE(r[i] == rr[i]);
+  }
+}
+
 TEST_CASE("the predictor's residual: the build's twin equals the reference") {
   Pcg32 rng(9);
   static std::int16_t y[77], yr[77], z16[77];

@@ -21,7 +21,7 @@ struct NormParams {
   std::int32_t out_max = 127;
   // The normalised value's precision: 11 (Q11, n x gamma in int32) or 15 (kFlagNormQ15:
   // Q15, n x gamma in int64 rounded back to Q11 x gamma, so the gamma multiplier is the
-  // same; the reference kernels only).
+  // same; the reference and the AVX2 twins).
   std::int32_t norm_frac_bits = 11;
 };
 
@@ -124,7 +124,7 @@ void add_requantized_reference(std::int16_t* y, const std::int16_t* z, int dim, 
 // and z summed in int32 at a step 2^kWideResidualShift finer than p's:
 // r[i] = clamp(p[i] 2^kWideResidualShift + MBQM(z[i], m, shift), +-kWideResidualMax), then
 // a LayerNorm of the int32 rows (|x| <= kWideResidualMax, dim <= kWideResidualMaxDim keep
-// its int64 sums exact). Reference kernels only (a small share of the tick).
+// its int64 sums exact). Twins as the norms (AVX2); *_reference is the plain loop.
 constexpr int kWideResidualShift = 2;
 constexpr std::int32_t kWideResidualMax = 1 << 18;
 constexpr int kWideResidualMaxDim = 256;
@@ -136,6 +136,14 @@ void layer_norm_wide(const std::int32_t* X, int ldx, int n, int dim, const std::
                      const std::int32_t* beta, const NormParams& p, std::int8_t* Y, int ldy);
 void layer_norm_wide(const std::int32_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
                      const std::int32_t* beta, const NormParams& p, std::int16_t* Y, int ldy);
+void add_residual_wide_reference(const std::int16_t* p, const std::int8_t* z, int dim, std::int32_t m,
+                                 std::int32_t shift, std::int32_t* r);
+void add_residual_wide_reference(const std::int16_t* p, const std::int16_t* z, int dim, std::int32_t m,
+                                 std::int32_t shift, std::int32_t* r);
+void layer_norm_wide_reference(const std::int32_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
+                               const std::int32_t* beta, const NormParams& p, std::int8_t* Y, int ldy);
+void layer_norm_wide_reference(const std::int32_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
+                               const std::int32_t* beta, const NormParams& p, std::int16_t* Y, int ldy);
 
 // Exact squared Euclidean distance and dot product of two int8 vectors (dim <= 65536),
 // and of two int16 vectors in int64 (dim <= 2^32).
