@@ -255,7 +255,8 @@ struct Builder {
       const double half = std::max((hi - lo) / 2.0, kMinHalfRange);
       if (std::max(std::fabs(lo), std::fabs(hi)) + (kHeadroom - 1.0) * half >= 128.0) {
         *error = std::string(tensor_name(l.id)) + " input " + std::to_string(i) +
-                 ": calibrated values reach beyond the Q8.24 range of per-element inputs (|x| < 128)";
+                 ": calibrated values reach beyond the Q8.24 range of per-element inputs (|x| < 128): "
+                 "quantize with --input-steps tensor";
         return false;
       }
       offsets[k] = round_i32((lo + hi) / 2.0 * q24);

@@ -127,3 +127,22 @@ TEST_CASE("quantize: the agreement check refuses a policy of another task") {
   CHECK_FALSE(quant::measure_agreement(fm.view, qv, pm.view, held, 10, 1, &ar, &error));
   CHECK(error.find("do not match the world model") != std::string::npos);
 }
+
+TEST_CASE("quantize: per-element inputs refuse calibration data beyond their Q8.24 range") {
+  // An observation element at 200 (|x| < 128 is Q8.24's range): a named error with the
+  // way out; per-tensor inputs (Q16.16) take the same data.
+  const std::string models = std::string(DC_SHIPPED_MODELS_DIR) + "/so101_pick_insert/";
+  train::LoadedModel fm;
+  sim::DemoSet calib;
+  std::string error;
+  REQUIRE(train::load_model_file(models + "lewm.dcm", &fm, &error));
+  REQUIRE(sim::read_demos(std::string(DC_TEST_DATA_DIR) + "/so101_pick_insert_calib5.demos", &calib, &error));
+  calib.observations[3] = 200.0f;
+  std::vector<std::uint8_t> q;
+  quant::QuantizeReport rep;
+  quant::QuantizeOptions opt;
+  CHECK_FALSE(quant::quantize_jepa(fm.view, calib, opt, "{}", &q, &rep, &error));
+  CHECK(error.find("Q8.24") != std::string::npos);
+  opt.element_inputs = false;
+  CHECK(quant::quantize_jepa(fm.view, calib, opt, "{}", &q, &rep, &error));
+}
