@@ -444,6 +444,19 @@ bool norms_have_avx2() {
   return has;
 }
 
+// Every LayerNorm entry (int16 or the wide residual's int32 rows, int8 or int16 out): the
+// AVX2 twin in the file's Q format, else the reference.
+template <class In, class Out>
+void layer_norm_dispatch(const In* X, int ldx, int n, int dim, const std::int16_t* gamma, const std::int32_t* beta,
+                         const NormParams& p, Out* Y, int ldy, std::int32_t out_max) {
+  if (!norms_have_avx2())
+    layer_norm_impl(X, ldx, n, dim, gamma, beta, p, Y, ldy, out_max);
+  else if (p.norm_frac_bits == kNormFracBits)
+    layer_norm_avx2<kNormFracBits>(X, ldx, n, dim, gamma, beta, p, Y, ldy, out_max);
+  else
+    layer_norm_avx2<kNormFracBitsFine>(X, ldx, n, dim, gamma, beta, p, Y, ldy, out_max);
+}
+
 }  // namespace
 
 void add_requantized(std::int16_t* y, const std::int8_t* z, int dim, std::int32_t m, std::int32_t shift) {
@@ -472,20 +485,12 @@ void rms_norm_silu(std::int16_t* X, int ldx, int n, int dim, const std::int16_t*
 
 void layer_norm(const std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
                 const std::int32_t* beta, const NormParams& p, std::int8_t* Y, int ldy) {
-  if (norms_have_avx2())
-    p.norm_frac_bits == kNormFracBits ? layer_norm_avx2<kNormFracBits>(X, ldx, n, dim, gamma, beta, p, Y, ldy, 127)
-                                      : layer_norm_avx2<kNormFracBitsFine>(X, ldx, n, dim, gamma, beta, p, Y, ldy, 127);
-  else
-    layer_norm_reference(X, ldx, n, dim, gamma, beta, p, Y, ldy);
+  layer_norm_dispatch(X, ldx, n, dim, gamma, beta, p, Y, ldy, 127);
 }
 
 void layer_norm(const std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
                 const std::int32_t* beta, const NormParams& p, std::int16_t* Y, int ldy) {
-  if (norms_have_avx2())
-    p.norm_frac_bits == kNormFracBits ? layer_norm_avx2<kNormFracBits>(X, ldx, n, dim, gamma, beta, p, Y, ldy, 32767)
-                                      : layer_norm_avx2<kNormFracBitsFine>(X, ldx, n, dim, gamma, beta, p, Y, ldy, 32767);
-  else
-    layer_norm_reference(X, ldx, n, dim, gamma, beta, p, Y, ldy);
+  layer_norm_dispatch(X, ldx, n, dim, gamma, beta, p, Y, ldy, 32767);
 }
 
 void add_residual_wide(const std::int16_t* p, const std::int8_t* z, int dim, std::int32_t m, std::int32_t shift,
@@ -502,23 +507,13 @@ void add_residual_wide(const std::int16_t* p, const std::int16_t* z, int dim, st
   else
     add_residual_wide_reference(p, z, dim, m, shift, r);
 }
-template <class Out>
-void layer_norm_wide_dispatch(const std::int32_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
-                              const std::int32_t* beta, const NormParams& p, Out* Y, int ldy, std::int32_t out_max) {
-  if (!norms_have_avx2())
-    layer_norm_wide_reference(X, ldx, n, dim, gamma, beta, p, Y, ldy);
-  else if (p.norm_frac_bits == kNormFracBits)
-    layer_norm_avx2<kNormFracBits>(X, ldx, n, dim, gamma, beta, p, Y, ldy, out_max);
-  else
-    layer_norm_avx2<kNormFracBitsFine>(X, ldx, n, dim, gamma, beta, p, Y, ldy, out_max);
-}
 void layer_norm_wide(const std::int32_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
                      const std::int32_t* beta, const NormParams& p, std::int8_t* Y, int ldy) {
-  layer_norm_wide_dispatch(X, ldx, n, dim, gamma, beta, p, Y, ldy, 127);
+  layer_norm_dispatch(X, ldx, n, dim, gamma, beta, p, Y, ldy, 127);
 }
 void layer_norm_wide(const std::int32_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
                      const std::int32_t* beta, const NormParams& p, std::int16_t* Y, int ldy) {
-  layer_norm_wide_dispatch(X, ldx, n, dim, gamma, beta, p, Y, ldy, 32767);
+  layer_norm_dispatch(X, ldx, n, dim, gamma, beta, p, Y, ldy, 32767);
 }
 
 }  // namespace q
