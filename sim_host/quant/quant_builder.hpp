@@ -180,10 +180,14 @@ struct Builder {
   double percentile = 100.0;
   std::vector<std::int16_t> last_lut;  // the SiLU table hidden() made last (kind 5 packs them)
 
-  void set_multiplier(int slot_m, int slot_shift, double r) {
+  // A ratio's (multiplier, shift) into *m and *shift (saturations counted).
+  void store_multiplier(std::int32_t* m, std::int32_t* shift, double r) {
     const auto ms = quantize_multiplier(r, &saturated);
-    qp[static_cast<std::size_t>(slot_m)] = ms.first;
-    qp[static_cast<std::size_t>(slot_shift)] = ms.second;
+    *m = ms.first;
+    *shift = ms.second;
+  }
+  void set_multiplier(int slot_m, int slot_shift, double r) {
+    store_multiplier(&qp[static_cast<std::size_t>(slot_m)], &qp[static_cast<std::size_t>(slot_shift)], r);
   }
 
   // Linear from input step s_in to output step s_out; columns >= split scaled by
@@ -224,10 +228,9 @@ struct Builder {
       bound += std::fabs(static_cast<double>(b[static_cast<std::size_t>(o)]));
       int pre = 0;  // int16 weights: int64 accumulator / 2^pre fits int32
       while (wide && bound / std::ldexp(1.0, pre) >= 2147483647.0 - 1.0) ++pre;
-      const auto ms = quantize_multiplier(s_in * s_w * std::ldexp(1.0, pre) / s_out, &saturated);
-      rq[cols * static_cast<std::size_t>(o)] = ms.first;
-      rq[cols * static_cast<std::size_t>(o) + 1] = ms.second;
-      if (wide) rq[cols * static_cast<std::size_t>(o) + 2] = pre;
+      std::int32_t* rq_o = rq.data() + cols * static_cast<std::size_t>(o);
+      store_multiplier(rq_o, rq_o + 1, s_in * s_w * std::ldexp(1.0, pre) / s_out);
+      if (wide) rq_o[2] = pre;
     }
     tensors[l.id] = wide ? bytes_of(w16) : bytes_of(w);
     tensors[static_cast<TensorId>(static_cast<int>(l.id) + 1)] = bytes_of(b);
@@ -262,7 +265,7 @@ struct Builder {
       offsets[k] = round_i32((lo + hi) / 2.0 * q24);
       c[k] = offsets[k] / q24;
       step[k] = kHeadroom * half / 32767.0;
-      set_pair(rq.data() + 2 * k, 1.0 / (q24 * step[k]));
+      store_multiplier(rq.data() + 2 * k, rq.data() + 2 * k + 1, 1.0 / (q24 * step[k]));
     }
     tensors[offset_id] = bytes_of(offsets);
     tensors[rq_id] = bytes_of(rq);
@@ -281,12 +284,6 @@ struct Builder {
     out->layer.w = out->w.data();
     out->layer.b = out->b.data();
     return true;
-  }
-
-  void set_pair(std::int32_t* dst, double r) {
-    const auto ms = quantize_multiplier(r, &saturated);
-    dst[0] = ms.first;
-    dst[1] = ms.second;
   }
 
   // gamma (int16, per-tensor step) and the norm's constants: eps in the squared input
