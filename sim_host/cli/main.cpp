@@ -428,10 +428,7 @@ int main(int argc, char** argv) {
     std::printf("%s: %zu bytes (float model %zu bytes), latent step %.6g, %zu encode + %zu dream calibration samples, %d saturated multipliers, %d coarsened weight channels, %s residual\n",
                 qz_out.c_str(), bytes.size(), fm.size, rep.latent_scale, rep.encode_samples, rep.predict_samples,
                 rep.saturated_multipliers, rep.coarsened_channels,
-                rep.wide_residual ? "wide"
-                : (qz_opt.wide_residual == Choice::kOn || (qz_opt.wide_residual == Choice::kAuto && qz_opt.latent_bits == 16))
-                    ? "narrow (the wide sum would not fit)"
-                    : "narrow");
+                rep.wide_residual ? "wide" : (rep.wide_residual_refused ? "narrow (the wide sum would not fit)" : "narrow"));
     if (!qz_heldout.empty()) {
       DemoSet held;
       if (!read_demos(qz_heldout, &held, &error)) fail(qz_heldout + ": " + error);

@@ -197,6 +197,7 @@ bool quantize_jepa(const ModelView& fm, const sim::DemoSet& calib, const Quantiz
   const bool wide_wanted = opt.wide_residual == QuantizeOptions::Choice::kOn ||
                            (opt.wide_residual == QuantizeOptions::Choice::kAuto && opt.latent_bits == 16);
   rep.wide_residual = wide_wanted && s_vp * 32767.0 / (s_p_wide / (1 << q::kWideResidualShift)) < q::kWideResidualMax;
+  rep.wide_residual_refused = wide_wanted && !rep.wide_residual;
   const double s_p = rep.wide_residual ? s_p_wide : s_vp;
   const double s_r = rep.wide_residual ? s_p / (1 << q::kWideResidualShift) : s_vp;
   b.linear(m.pred2, TensorId::kQPredRq2, s_a, s_p);

@@ -54,6 +54,7 @@ struct QuantizeReport {
   int saturated_multipliers = 0;  // ratios outside the representable shift range
   int coarsened_channels = 0;     // weight steps widened so that the int32 bias fits
   bool wide_residual = false;     // kFlagWideResidual set (asked for, and the sum fits)
+  bool wide_residual_refused = false;  // asked for (or auto), but the sum would not fit
 };
 
 // float model view (kind 1) + demonstrations -> int8 model file bytes (kind 4).
