@@ -16,18 +16,28 @@ using namespace dc;
 
 namespace {
 
+// A shipped model (path under models/) and a checked-in demonstration file (tests/data),
+// or the test stops here.
+void load_shipped(const std::string& path, train::LoadedModel* m) {
+  std::string error;
+  REQUIRE_MESSAGE(train::load_model_file(std::string(DC_SHIPPED_MODELS_DIR) + "/" + path, m, &error), error);
+}
+void load_test_demos(const char* name, sim::DemoSet* d) {
+  std::string error;
+  REQUIRE_MESSAGE(sim::read_demos(std::string(DC_TEST_DATA_DIR) + "/" + name, d, &error), error);
+}
+
 // wm "rssm": quantize_rssm (kind 5; latent_bits does not apply), else quantize_jepa.
 void check_model(const char* wm, int latent_bits = 8, int activation_bits = 8, double agreement_floor = 0.5,
                  int weight_bits = 8, double max_rel_error = 0.1, bool element_inputs = true) {
   const bool rssm = std::string(wm) == "rssm";
-  const std::string models = std::string(DC_SHIPPED_MODELS_DIR) + "/so101_pick_insert/";
   train::LoadedModel fm, pm;
   sim::DemoSet calib, held;
   std::string error;
-  REQUIRE(train::load_model_file(models + wm + ".dcm", &fm, &error));
-  REQUIRE(train::load_model_file(models + "policy.dcm", &pm, &error));
-  REQUIRE(sim::read_demos(std::string(DC_TEST_DATA_DIR) + "/so101_pick_insert_calib5.demos", &calib, &error));
-  REQUIRE(sim::read_demos(std::string(DC_TEST_DATA_DIR) + "/so101_pick_insert_heldout3.demos", &held, &error));
+  load_shipped(std::string("so101_pick_insert/") + wm + ".dcm", &fm);
+  load_shipped("so101_pick_insert/policy.dcm", &pm);
+  load_test_demos("so101_pick_insert_calib5.demos", &calib);
+  load_test_demos("so101_pick_insert_heldout3.demos", &held);
   std::vector<std::uint8_t> a, b;
   quant::QuantizeReport rep;
   quant::QuantizeOptions opt;
@@ -91,18 +101,17 @@ TEST_CASE("quantize: RSSM, all int8") { check_model("rssm", 16, 8, 0.4, 8, 0.5);
 #endif
 
 TEST_CASE("quantize: refuses a model of the other family") {
-  const std::string models = std::string(DC_SHIPPED_MODELS_DIR) + "/so101_pick_insert/";
   train::LoadedModel rm;
   sim::DemoSet calib;
   std::string error;
-  REQUIRE(train::load_model_file(models + "rssm.dcm", &rm, &error));
-  REQUIRE(sim::read_demos(std::string(DC_TEST_DATA_DIR) + "/so101_pick_insert_calib5.demos", &calib, &error));
+  load_shipped("so101_pick_insert/rssm.dcm", &rm);
+  load_test_demos("so101_pick_insert_calib5.demos", &calib);
   std::vector<std::uint8_t> out;
   quant::QuantizeReport rep;
   CHECK_FALSE(quant::quantize_jepa(rm.view, calib, quant::QuantizeOptions{}, "{}", &out, &rep, &error));
   CHECK(error.find("not a JEPA") != std::string::npos);
   train::LoadedModel jm;
-  REQUIRE(train::load_model_file(models + "lewm.dcm", &jm, &error));
+  load_shipped("so101_pick_insert/lewm.dcm", &jm);
   CHECK_FALSE(quant::quantize_rssm(jm.view, calib, quant::QuantizeOptions{}, "{}", &out, &rep, &error));
   CHECK(error.find("not an RSSM") != std::string::npos);
 }
@@ -110,14 +119,13 @@ TEST_CASE("quantize: refuses a model of the other family") {
 TEST_CASE("quantize: the agreement check refuses a policy of another task") {
   // The Panda policy (14 observations, 8 actions) against the SO-101 LeWM: a named
   // error, not chunks read past the policy's action rows.
-  const std::string models = std::string(DC_SHIPPED_MODELS_DIR);
   train::LoadedModel fm, pm;
   sim::DemoSet calib, held;
   std::string error;
-  REQUIRE(train::load_model_file(models + "/so101_pick_insert/lewm.dcm", &fm, &error));
-  REQUIRE(train::load_model_file(models + "/panda_insert_perturbed/policy.dcm", &pm, &error));
-  REQUIRE(sim::read_demos(std::string(DC_TEST_DATA_DIR) + "/so101_pick_insert_calib5.demos", &calib, &error));
-  REQUIRE(sim::read_demos(std::string(DC_TEST_DATA_DIR) + "/so101_pick_insert_heldout3.demos", &held, &error));
+  load_shipped("so101_pick_insert/lewm.dcm", &fm);
+  load_shipped("panda_insert_perturbed/policy.dcm", &pm);
+  load_test_demos("so101_pick_insert_calib5.demos", &calib);
+  load_test_demos("so101_pick_insert_heldout3.demos", &held);
   std::vector<std::uint8_t> q;
   quant::QuantizeReport rep;
   REQUIRE(quant::quantize_jepa(fm.view, calib, quant::QuantizeOptions{}, "{}", &q, &rep, &error));
@@ -131,12 +139,11 @@ TEST_CASE("quantize: the agreement check refuses a policy of another task") {
 TEST_CASE("quantize: per-element inputs refuse calibration data beyond their Q8.24 range") {
   // An observation element at 200 (|x| < 128 is Q8.24's range): a named error with the
   // way out; per-tensor inputs (Q16.16) take the same data.
-  const std::string models = std::string(DC_SHIPPED_MODELS_DIR) + "/so101_pick_insert/";
   train::LoadedModel fm;
   sim::DemoSet calib;
   std::string error;
-  REQUIRE(train::load_model_file(models + "lewm.dcm", &fm, &error));
-  REQUIRE(sim::read_demos(std::string(DC_TEST_DATA_DIR) + "/so101_pick_insert_calib5.demos", &calib, &error));
+  load_shipped("so101_pick_insert/lewm.dcm", &fm);
+  load_test_demos("so101_pick_insert_calib5.demos", &calib);
   calib.observations[3] = 200.0f;
   std::vector<std::uint8_t> q;
   quant::QuantizeReport rep;
