@@ -37,10 +37,12 @@ add_library(dc_sim STATIC
   run/demo.cpp
   train/export.cpp  # torch-free: model files are read by eval too
   quant/quantize.cpp
+  quant/gptq.cpp
   quant/quantize_rssm.cpp
   quant/m7_record.cpp
 )
 target_include_directories(dc_sim PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(dc_sim PRIVATE dc_third_party)  # Eigen: the quantizer's GPTQ (quant/gptq.cpp)
 target_link_libraries(dc_sim PUBLIC dc_core dc_hal dc_boards dc_firmware dc_sim_servo dc_sim_panda mujoco::mujoco
                       nlohmann_json::nlohmann_json)
 target_compile_definitions(dc_sim PUBLIC DC_MODELS_DIR="${CMAKE_CURRENT_SOURCE_DIR}/models"

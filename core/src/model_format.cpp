@@ -56,10 +56,14 @@ struct Specs {
   // Quantized Linear: int8 (int16 with kFlagInt16Weights) weight, int32 bias, [RMSNorm
   // gamma int16], requantization (2 or, with int16 weights, 3 int32 per channel), [SiLU table].
   bool wide_weights = false;
+  bool wide_input_layers = false;  // kind 4's kFlagInt16InputLayers: enc.w0 and act.w0 int16
+  bool wide(TensorId w) const {
+    return wide_weights || (wide_input_layers && (w == TensorId::kEncW0 || w == TensorId::kActW0));
+  }
   void q_dense(TensorId w, TensorId rq, std::uint32_t out_dim, std::uint32_t in_dim) {
-    add(w, out_dim, in_dim, wide_weights ? DType::kI16 : DType::kI8);
+    add(w, out_dim, in_dim, wide(w) ? DType::kI16 : DType::kI8);
     add(static_cast<TensorId>(static_cast<int>(w) + 1), out_dim, 1, DType::kI32);
-    add(rq, out_dim, wide_weights ? 3 : 2, DType::kI32);
+    add(rq, out_dim, wide(w) ? 3 : 2, DType::kI32);
   }
   void q_dense_norm(TensorId w, TensorId rq, TensorId lut, std::uint32_t out_dim, std::uint32_t in_dim) {
     q_dense_norm_no_table(w, rq, out_dim, in_dim);
@@ -67,10 +71,10 @@ struct Specs {
   }
   // The same without its own table (kind 5 keeps every table in one tensor).
   void q_dense_norm_no_table(TensorId w, TensorId rq, std::uint32_t out_dim, std::uint32_t in_dim) {
-    add(w, out_dim, in_dim, wide_weights ? DType::kI16 : DType::kI8);
+    add(w, out_dim, in_dim, wide(w) ? DType::kI16 : DType::kI8);
     add(static_cast<TensorId>(static_cast<int>(w) + 1), out_dim, 1, DType::kI32);
     add(static_cast<TensorId>(static_cast<int>(w) + 2), out_dim, 1, DType::kI16);
-    add(rq, out_dim, wide_weights ? 3 : 2, DType::kI32);
+    add(rq, out_dim, wide(w) ? 3 : 2, DType::kI32);
   }
   // Linear(in -> out) followed by RMSNorm(out): weight, bias, norm scale.
   void dense_norm(TensorId w, std::uint32_t out_dim, std::uint32_t in_dim) {
@@ -146,6 +150,7 @@ int expected_tensors(ModelKind kind, const ModelDims& d, TensorSpec* out, Error*
     return -1;
   }
   s.wide_weights = (flags & kFlagInt16Weights) != 0;
+  s.wide_input_layers = (flags & kFlagInt16InputLayers) != 0;
   if (kind == ModelKind::kJepaInt8) {
     static const int kUsed[] = {kDimObs, kDimAction, kDimHidden, kDimEmbed, kDimLatent,
                                 kDimActionHidden, kDimActionEmbed, kDimPredHidden};
@@ -369,9 +374,9 @@ Error validate_int8_jepa(const ModelView& v) {
   // An int16 latent is an int16 input of the predictor's first Linear.
   if (latent_bits == 16 && v.dims[kDimLatent] + v.dims[kDimActionEmbed] > 516) return Error::kBadDimensions;
   // int16 activations into int8 weights: in x 127 x 32767 must fit the int32 accumulator
-  // (int16 weights accumulate in int64: no bound).
-  const TensorSpec* w0 = v.spec(TensorId::kEncW0);
-  const bool wide_weights = w0 != nullptr && w0->dtype == DType::kI16;
+  // (int16 weights accumulate in int64: no bound; the input layers, int16 alone with
+  // kFlagInt16InputLayers, take the observation and the action, not activations).
+  const bool wide_weights = (v.flags & kFlagInt16Weights) != 0;
   if (act_bits == 16 && !wide_weights) {
     const ModelDims& d = v.dims;
     if (d[kDimHidden] > 516 || d[kDimPredHidden] > 516 || d[kDimActionHidden] > 516) return Error::kBadDimensions;

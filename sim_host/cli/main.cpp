@@ -392,6 +392,17 @@ int main(int argc, char** argv) {
                  "Predictor residual pred(.) + z: wide (int32, 4x finer than pred's own step, where it fits), narrow "
                  "(int16), or auto (wide with a 16-bit latent)")
       ->capture_default_str()->check(CLI::IsMember({"auto", "wide", "narrow"}));
+  int qz_input_layer_bits = 8;
+  qz->add_option("--input-layer-bits", qz_input_layer_bits,
+                 "Weights of the input layers enc.w0 and act.w0: 16 keeps them int16 with --weight-bits 8")
+      ->capture_default_str()->check(CLI::IsMember({8, 16}));
+  std::string qz_rounding = "nearest";
+  qz->add_option("--weight-rounding", qz_rounding,
+                 "How weights become integers: nearest (each to its nearest step) or gptq (GPTQ on the calibration "
+                 "inputs, with bias correction; JEPA only)")
+      ->capture_default_str()->check(CLI::IsMember({"nearest", "gptq"}));
+  qz->add_option("--gptq-damp", qz_opt.gptq_damp, "GPTQ's dampening, x the input covariance's mean diagonal")
+      ->capture_default_str()->check(CLI::Range(1e-6, 10.0));
   int qz_diag_bits = 0;
   std::string qz_diag_layers = "all";
   qz->add_option("--diagnose-weights", qz_diag_bits,
@@ -410,6 +421,9 @@ int main(int argc, char** argv) {
     std::string error;
     qz_opt.element_inputs = qz_input_steps == "element";
     using Choice = dc::quant::QuantizeOptions::Choice;
+    qz_opt.wide_input_layers = qz_input_layer_bits == 16 ? Choice::kOn : Choice::kOff;
+    qz_opt.weight_rounding = qz_rounding == "gptq" ? dc::quant::QuantizeOptions::Rounding::kGptq
+                                                   : dc::quant::QuantizeOptions::Rounding::kNearest;
     qz_opt.norm_q15 = qz_norm_bits == "auto" ? Choice::kAuto : (qz_norm_bits == "15" ? Choice::kOn : Choice::kOff);
     qz_opt.wide_residual = qz_residual == "auto" ? Choice::kAuto : (qz_residual == "wide" ? Choice::kOn : Choice::kOff);
     if (!dc::train::load_model_file(qz_in, &fm, &error)) fail(qz_in + ": " + error);

@@ -15,6 +15,7 @@
 #include "dreamchunk/model_format.hpp"
 #include "dreamchunk/quant/fixed_point.hpp"
 #include "dreamchunk/quant/int8_kernels.hpp"
+#include "quant/gptq.hpp"
 #include "quant/quantize.hpp"
 
 namespace dc {
@@ -30,6 +31,10 @@ struct FLayer {
   const float* g = nullptr;
   int out = 0, in = 0;
   TensorId id{};
+  // The layer's inputs are (x_i - in_offset[i]) / in_step[i] of the float file's x (a
+  // layer with per-element inputs folded in); null: x itself.
+  const double* in_offset = nullptr;
+  const double* in_step = nullptr;
   void bind(const ModelView& v, TensorId weight, bool norm) {
     id = weight;
     w = v.tensor(weight);
@@ -176,6 +181,9 @@ struct Builder {
   int activation_bits = 8;
   int weight_bits = 8;
   int coarsened_channels = 0;
+  bool wide_input_layers = false;  // kFlagInt16InputLayers: enc.w0 and act.w0 int16 (JEPA)
+  bool gptq = false;         // linear(): GPTQ rounding where the layer's inputs are given
+  double gptq_damp = 0.01;   // GPTQ's dampening, x the input covariance's mean diagonal
   std::uint32_t layout_flags = 0;  // kind 4's layout flags beyond the weight width
   double percentile = 100.0;
   std::vector<std::int16_t> last_lut;  // the SiLU table hidden() made last (kind 5 packs them)
@@ -192,44 +200,85 @@ struct Builder {
 
   // Linear from input step s_in to output step s_out; columns >= split scaled by
   // column_ratio (the predictor's action-embedding columns, see docs/quantization.md).
-  void linear(const FLayer& l, TensorId rq_id, double s_in, double s_out, int split = -1, double column_ratio = 1.0) {
-    std::vector<std::int8_t> w(static_cast<std::size_t>(l.out) * l.in);
-    std::vector<std::int32_t> b(static_cast<std::size_t>(l.out)), rq(static_cast<std::size_t>(l.out) * 2);
-    const bool wide = weight_bits == 16;
+  // With `inputs` (the layer's calibrated inputs) and gptq set, the weights are rounded
+  // by GPTQ with bias correction (quant/gptq.hpp), else each to its nearest step.
+  void linear(const FLayer& l, TensorId rq_id, double s_in, double s_out, int split = -1, double column_ratio = 1.0,
+              const LayerInputs* inputs = nullptr) {
+    const auto n_w = static_cast<std::size_t>(l.out) * static_cast<std::size_t>(l.in);
+    std::vector<std::int32_t> b(static_cast<std::size_t>(l.out)), rq;
+    const bool wide = weight_bits == 16 || (wide_input_layers && (l.id == TensorId::kEncW0 || l.id == TensorId::kActW0));
     const int w_max = wide ? 32767 : 127;
     const std::size_t cols = wide ? 3 : 2;
-    std::vector<std::int16_t> w16(wide ? w.size() : 0);
     rq.resize(static_cast<std::size_t>(l.out) * cols);
+    // The weights the integers stand for (the action-embedding columns scaled), their
+    // per-channel steps and the float biases.
+    std::vector<double> eff(n_w), s_w(static_cast<std::size_t>(l.out)), bias(static_cast<std::size_t>(l.out));
     for (int o = 0; o < l.out; ++o) {
-      auto eff = [&](int i) {
-        const double x = l.w[o * l.in + i];
-        return split >= 0 && i >= split ? x * column_ratio : x;
-      };
       double mx = 0;
-      for (int i = 0; i < l.in; ++i) mx = std::max(mx, std::fabs(eff(i)));
-      double s_w = mx > 0 ? mx / w_max : 1.0;
+      for (int i = 0; i < l.in; ++i) {
+        const double x = l.w[o * l.in + i];
+        const double e = split >= 0 && i >= split ? x * column_ratio : x;
+        eff[static_cast<std::size_t>(o) * l.in + i] = e;
+        mx = std::max(mx, std::fabs(e));
+      }
+      double s = mx > 0 ? mx / w_max : 1.0;
       // The bias is int32 in accumulator steps s_in s_w: a coarser weight step where a
       // fine one would overflow it (int16 weights only, in practice).
       const double b_limit = std::ldexp(1.0, 30);
-      if (std::fabs(l.b[o]) / (s_in * s_w) > b_limit) {
-        s_w = std::fabs(l.b[o]) / (s_in * b_limit);
+      if (std::fabs(l.b[o]) / (s_in * s) > b_limit) {
+        s = std::fabs(l.b[o]) / (s_in * b_limit);
         ++coarsened_channels;
       }
+      s_w[static_cast<std::size_t>(o)] = s;
+      bias[static_cast<std::size_t>(o)] = l.b[o];
+    }
+    std::vector<long> qw(n_w);
+    if (gptq && inputs != nullptr && inputs->n > 0) {
+      // The inputs the integers multiply: x_i / column_ratio on the scaled columns,
+      // (x_i - offset_i) / step_i on folded per-element ones.
+      std::vector<double> div(static_cast<std::size_t>(l.in), 1.0), mean(static_cast<std::size_t>(l.in));
+      for (int i = 0; i < l.in; ++i) {
+        const auto k = static_cast<std::size_t>(i);
+        if (split >= 0 && i >= split) div[k] = column_ratio;
+        if (l.in_step != nullptr) div[k] = l.in_step[k];
+        mean[k] = (inputs->mean(i) - (l.in_offset != nullptr ? l.in_offset[k] : 0.0)) / div[k];
+      }
+      std::vector<double> cov(static_cast<std::size_t>(l.in) * static_cast<std::size_t>(l.in));
+      for (int i = 0; i < l.in; ++i)
+        for (int j = 0; j < l.in; ++j)
+          cov[static_cast<std::size_t>(i) * l.in + j] =
+              inputs->covariance(i, j) / (div[static_cast<std::size_t>(i)] * div[static_cast<std::size_t>(j)]);
+      gptq_round(eff, l.out, l.in, s_w, w_max, cov, gptq_damp, &qw);
+      // Bias correction: the rounding's error at the mean input moves into the bias.
+      for (int o = 0; o < l.out; ++o)
+        for (int i = 0; i < l.in; ++i) {
+          const std::size_t j = static_cast<std::size_t>(o) * l.in + i;
+          bias[static_cast<std::size_t>(o)] +=
+              (eff[j] - static_cast<double>(qw[j]) * s_w[static_cast<std::size_t>(o)]) * mean[static_cast<std::size_t>(i)];
+        }
+    } else {
+      for (std::size_t j = 0; j < n_w; ++j)
+        qw[j] = std::clamp<long>(std::lround(eff[j] / s_w[j / static_cast<std::size_t>(l.in)]), -w_max, w_max);
+    }
+    std::vector<std::int8_t> w(wide ? 0 : n_w);
+    std::vector<std::int16_t> w16(wide ? n_w : 0);
+    for (int o = 0; o < l.out; ++o) {
       double bound = 0;  // worst |accumulator| with every input at +-32767
       for (int i = 0; i < l.in; ++i) {
-        const long qw = std::clamp<long>(std::lround(eff(i) / s_w), -w_max, w_max);
+        const std::size_t j = static_cast<std::size_t>(o) * l.in + i;
         if (wide)
-          w16[static_cast<std::size_t>(o) * l.in + i] = static_cast<std::int16_t>(qw);
+          w16[j] = static_cast<std::int16_t>(qw[j]);
         else
-          w[static_cast<std::size_t>(o) * l.in + i] = static_cast<std::int8_t>(qw);
-        bound += 32767.0 * static_cast<double>(std::labs(qw));
+          w[j] = static_cast<std::int8_t>(qw[j]);
+        bound += 32767.0 * static_cast<double>(std::labs(qw[j]));
       }
-      b[static_cast<std::size_t>(o)] = round_i32(l.b[o] / (s_in * s_w));
+      const double s = s_w[static_cast<std::size_t>(o)];
+      b[static_cast<std::size_t>(o)] = round_i32(bias[static_cast<std::size_t>(o)] / (s_in * s));
       bound += std::fabs(static_cast<double>(b[static_cast<std::size_t>(o)]));
       int pre = 0;  // int16 weights: int64 accumulator / 2^pre fits int32
       while (wide && bound / std::ldexp(1.0, pre) >= 2147483647.0 - 1.0) ++pre;
       std::int32_t* rq_o = rq.data() + cols * static_cast<std::size_t>(o);
-      store_multiplier(rq_o, rq_o + 1, s_in * s_w * std::ldexp(1.0, pre) / s_out);
+      store_multiplier(rq_o, rq_o + 1, s_in * s * std::ldexp(1.0, pre) / s_out);
       if (wide) rq_o[2] = pre;
     }
     tensors[l.id] = wide ? bytes_of(w16) : bytes_of(w);
@@ -245,6 +294,7 @@ struct Builder {
   struct FoldedLayer {
     FLayer layer;
     std::vector<float> w, b;
+    std::vector<double> offset, step;  // c_i and s_i, in_offset / in_step of layer
   };
   bool element_inputs(const FLayer& l, const ElementRange& r, TensorId offset_id, TensorId rq_id, FoldedLayer* out,
                       std::string* error) {
@@ -280,9 +330,13 @@ struct Builder {
       }
       out->b[static_cast<std::size_t>(o)] = static_cast<float>(bias);
     }
+    out->offset = c;
+    out->step = step;
     out->layer = l;
     out->layer.w = out->w.data();
     out->layer.b = out->b.data();
+    out->layer.in_offset = out->offset.data();
+    out->layer.in_step = out->step.data();
     return true;
   }
 
@@ -299,11 +353,12 @@ struct Builder {
   }
 
   void hidden(const FLayer& l, TensorId rq_id, TensorId lut_id, int eps_slot, double s_in, const HiddenStats& st,
-              double rms_eps, double* s_a_out, int split = -1, double column_ratio = 1.0) {
+              double rms_eps, double* s_a_out, int split = -1, double column_ratio = 1.0,
+              const LayerInputs* inputs = nullptr) {
     const bool wide = activation_bits == 16;
     const double s_h = step_of(st.h, 32767, 1.25, percentile), s_t = step_of(st.t, 32767, 1.1, percentile),
                  s_a = step_of(st.a, wide ? 32767 : 127, 1.0, percentile);
-    linear(l, rq_id, s_in, s_h, split, column_ratio);
+    linear(l, rq_id, s_in, s_h, split, column_ratio, inputs);
     const double s_g = gamma(l.g, l.out, static_cast<TensorId>(static_cast<int>(l.id) + 2));
     qp[static_cast<std::size_t>(eps_slot)] = round_i32(rms_eps / (s_h * s_h));
     set_multiplier(eps_slot + 1, eps_slot + 2, s_g / (2048.0 * s_t));
@@ -341,7 +396,9 @@ inline void fill_from(void* ctx, const TensorSpec& spec, void* dst) {
 // weights), and the report's builder figures.
 inline bool write_quantized(ModelKind kind, const ModelView& fm, Builder& b, const std::string& metadata_json,
                             std::vector<std::uint8_t>* file, QuantizeReport* rep, std::string* error) {
-  const std::uint32_t layout = (b.weight_bits == 16 ? kFlagInt16Weights : 0u) | b.layout_flags;
+  const std::uint32_t layout = (b.weight_bits == 16 ? kFlagInt16Weights : 0u) |
+                               (b.wide_input_layers && b.weight_bits != 16 ? kFlagInt16InputLayers : 0u) |
+                               b.layout_flags;
   const std::size_t size = model_file_size(kind, fm.dims, metadata_json.size(), layout);
   file->assign(size + 16, 0);
   std::size_t written = 0;

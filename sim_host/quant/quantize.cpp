@@ -62,7 +62,14 @@ struct Calibration {
   Range obs, act, embed, latent_in, action_embed, pred_out, pred_ln_in, z;
   ElementRange obs_elements, act_elements;
   HiddenStats enc0, proj0, act0, pred0, pred1;
+  // Every Linear's inputs (GPTQ rounding), when `inputs` is set.
+  bool inputs = false;
+  LayerInputs enc0_in, enc1_in, proj0_in, proj1_in, act0_in, act1_in, pred0_in, pred1_in, pred2_in;
 };
+
+void see_inputs(Calibration* c, LayerInputs Calibration::*layer, const Vec& x) {
+  if (c != nullptr && c->inputs) (c->*layer).see(x);
+}
 
 Vec encode(const FloatJepa& m, const float* o, Calibration* c) {
   Vec x(o, o + m.obs);
@@ -70,9 +77,15 @@ Vec encode(const FloatJepa& m, const float* o, Calibration* c) {
     c->obs.see(x);
     c->obs_elements.see(x);
   }
-  const Vec e = m.enc1.linear(m.hidden(m.enc0, x, c ? &c->enc0 : nullptr));
+  see_inputs(c, &Calibration::enc0_in, x);
+  const Vec a0 = m.hidden(m.enc0, x, c ? &c->enc0 : nullptr);
+  see_inputs(c, &Calibration::enc1_in, a0);
+  const Vec e = m.enc1.linear(a0);
   if (c != nullptr) c->embed.see(e);
-  const Vec v = m.proj1.linear(m.hidden(m.proj0, e, c ? &c->proj0 : nullptr));
+  see_inputs(c, &Calibration::proj0_in, e);
+  const Vec a1 = m.hidden(m.proj0, e, c ? &c->proj0 : nullptr);
+  see_inputs(c, &Calibration::proj1_in, a1);
+  const Vec v = m.proj1.linear(a1);
   if (c != nullptr) c->latent_in.see(v);
   Vec z = m.layer_norm(v, m.lln_g, m.lln_b);
   if (c != nullptr) c->z.see(z);
@@ -85,11 +98,19 @@ Vec predict(const FloatJepa& m, const Vec& z, const float* a, Calibration* c) {
     c->act.see(x);
     c->act_elements.see(x);
   }
-  const Vec ea = m.act1.linear(m.hidden(m.act0, x, c ? &c->act0 : nullptr));
+  see_inputs(c, &Calibration::act0_in, x);
+  const Vec a0 = m.hidden(m.act0, x, c ? &c->act0 : nullptr);
+  see_inputs(c, &Calibration::act1_in, a0);
+  const Vec ea = m.act1.linear(a0);
   if (c != nullptr) c->action_embed.see(ea);
   Vec in = z;
   in.insert(in.end(), ea.begin(), ea.end());
-  const Vec p = m.pred2.linear(m.hidden(m.pred1, m.hidden(m.pred0, in, c ? &c->pred0 : nullptr), c ? &c->pred1 : nullptr));
+  see_inputs(c, &Calibration::pred0_in, in);
+  const Vec h0 = m.hidden(m.pred0, in, c ? &c->pred0 : nullptr);
+  see_inputs(c, &Calibration::pred1_in, h0);
+  const Vec h1 = m.hidden(m.pred1, h0, c ? &c->pred1 : nullptr);
+  see_inputs(c, &Calibration::pred2_in, h1);
+  const Vec p = m.pred2.linear(h1);
   if (c != nullptr) c->pred_out.see(p);
   Vec r(p.size());
   for (std::size_t i = 0; i < p.size(); ++i) r[i] = p[i] + z[i];
@@ -115,6 +136,7 @@ bool quantize_jepa(const ModelView& fm, const sim::DemoSet& calib, const Quantiz
     return false;
   }
   Calibration c;
+  c.inputs = opt.weight_rounding == QuantizeOptions::Rounding::kGptq;
   QuantizeReport rep;
   const auto steps = calib.observations.size() / static_cast<std::size_t>(m.obs);
   for (std::size_t t = 0; t < steps; ++t) {
@@ -148,6 +170,11 @@ bool quantize_jepa(const ModelView& fm, const sim::DemoSet& calib, const Quantiz
   }
   b.weight_bits = opt.weight_bits;
   b.percentile = opt.calib_percentile;
+  b.gptq = c.inputs;
+  b.wide_input_layers = opt.weight_bits == 8 && (opt.wide_input_layers == QuantizeOptions::Choice::kOn ||
+                                                 (opt.wide_input_layers == QuantizeOptions::Choice::kAuto &&
+                                                  opt.latent_bits == 16));
+  b.gptq_damp = opt.gptq_damp;
   b.qp[kQpActivationBits] = opt.activation_bits;
   b.qp[kQpLatentBits] = opt.latent_bits;
   const double s_obs = step_of(c.obs, 32767, 1.25), s_act = step_of(c.act, 32767, 1.25);
@@ -179,16 +206,20 @@ bool quantize_jepa(const ModelView& fm, const sim::DemoSet& calib, const Quantiz
     act0 = &act0_in.layer;
     s_enc0_in = s_act0_in = 1.0;
   }
-  b.hidden(*enc0, TensorId::kQEncRq0, TensorId::kQEncLut0, kQpEnc0Eps, s_enc0_in, c.enc0, m.rms_eps, &s_a);
-  b.linear(m.enc1, TensorId::kQEncRq1, s_a, s_e);
-  b.hidden(m.proj0, TensorId::kQProjRq0, TensorId::kQProjLut0, kQpProj0Eps, s_e, c.proj0, m.rms_eps, &s_a);
-  b.linear(m.proj1, TensorId::kQProjRq1, s_a, s_vl);
+  b.hidden(*enc0, TensorId::kQEncRq0, TensorId::kQEncLut0, kQpEnc0Eps, s_enc0_in, c.enc0, m.rms_eps, &s_a, -1, 1.0,
+           &c.enc0_in);
+  b.linear(m.enc1, TensorId::kQEncRq1, s_a, s_e, -1, 1.0, &c.enc1_in);
+  b.hidden(m.proj0, TensorId::kQProjRq0, TensorId::kQProjLut0, kQpProj0Eps, s_e, c.proj0, m.rms_eps, &s_a, -1, 1.0,
+           &c.proj0_in);
+  b.linear(m.proj1, TensorId::kQProjRq1, s_a, s_vl, -1, 1.0, &c.proj1_in);
   b.layer_norm(m.lln_g, m.lln_b, m.latent, TensorId::kLatentLnScale, kQpLatentLnEps, s_vl, m.ln_eps, s_z);
-  b.hidden(*act0, TensorId::kQActRq0, TensorId::kQActLut0, kQpAct0Eps, s_act0_in, c.act0, m.rms_eps, &s_a);
-  b.linear(m.act1, TensorId::kQActRq1, s_a, s_ea);
+  b.hidden(*act0, TensorId::kQActRq0, TensorId::kQActLut0, kQpAct0Eps, s_act0_in, c.act0, m.rms_eps, &s_a, -1, 1.0,
+           &c.act0_in);
+  b.linear(m.act1, TensorId::kQActRq1, s_a, s_ea, -1, 1.0, &c.act1_in);
   b.hidden(m.pred0, TensorId::kQPredRq0, TensorId::kQPredLut0, kQpPred0Eps, s_z, c.pred0, m.rms_eps, &s_a, m.latent,
-           s_ea / s_z);
-  b.hidden(m.pred1, TensorId::kQPredRq1, TensorId::kQPredLut1, kQpPred1Eps, s_a, c.pred1, m.rms_eps, &s_a);
+           s_ea / s_z, &c.pred0_in);
+  b.hidden(m.pred1, TensorId::kQPredRq1, TensorId::kQPredLut1, kQpPred1Eps, s_a, c.pred1, m.rms_eps, &s_a, -1, 1.0,
+           &c.pred1_in);
   // The residual: pred(.) (pred.w2's output) + z into the LayerNorm, in its int16 input
   // step s_vp, or (wide) pred(.) in its own int16 step and the sum in int32 at a quarter of it.
   // Wide only where the sum fits its int32 range (|r| < 2^18 steps of s_p / 4): a predictor
@@ -200,7 +231,7 @@ bool quantize_jepa(const ModelView& fm, const sim::DemoSet& calib, const Quantiz
   rep.wide_residual_refused = wide_wanted && !rep.wide_residual;
   const double s_p = rep.wide_residual ? s_p_wide : s_vp;
   const double s_r = rep.wide_residual ? s_p / (1 << q::kWideResidualShift) : s_vp;
-  b.linear(m.pred2, TensorId::kQPredRq2, s_a, s_p);
+  b.linear(m.pred2, TensorId::kQPredRq2, s_a, s_p, -1, 1.0, &c.pred2_in);
   b.layer_norm(m.pln_g, m.pln_b, m.latent, TensorId::kPredLnScale, kQpPredLnEps, s_r, m.ln_eps, s_z);
   b.set_multiplier(kQpResidualMultiplier, kQpResidualShift, s_z / s_r);
   const auto zf = static_cast<float>(s_z);

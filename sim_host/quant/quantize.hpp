@@ -45,6 +45,14 @@ struct QuantizeOptions {
   // the LayerNorm (kFlagWideResidual) where the sum fits (2^18 of those steps); else both
   // rounded to the LayerNorm's int16 input. Auto: with an int16 latent.
   Choice wide_residual = Choice::kAuto;
+  // How the weights become integers: each to its nearest step, or GPTQ on the
+  // calibration inputs with bias correction (quant/gptq.hpp; JEPA only).
+  // The input layers enc.w0 and act.w0 in int16 with int8 weights elsewhere
+  // (kFlagInt16InputLayers). Auto: with int8 weights and an int16 latent.
+  Choice wide_input_layers = Choice::kOff;
+  enum class Rounding { kNearest, kGptq };
+  Rounding weight_rounding = Rounding::kNearest;
+  double gptq_damp = 0.01;  // GPTQ's dampening, x the input covariance's mean diagonal
 };
 
 struct QuantizeReport {

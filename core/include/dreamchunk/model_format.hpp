@@ -31,14 +31,19 @@ constexpr int kMaxTensors = 48;
 // Bit 3 (kind 4 only): the norms keep the normalised value in Q15 and multiply it by
 // gamma in 64 bits (else Q11 in 32 bits). Bit 4 (kind 4 only): the predictor's output
 // keeps its own int16 step and the residual pred(.) + z is summed in int32 at a 4x finer
-// step into the LayerNorm (q::add_residual_wide; latent <= 256). Any other bit is refused.
+// step into the LayerNorm (q::add_residual_wide; latent <= 256). Bit 5 (kind 4 only):
+// the two input layers, enc.w0 and act.w0, have int16 weights (requantization rows of
+// 3) while the others stay int8 (few columns, so their int8 rounding cannot average
+// out; 0.5 % of the weights). Any other bit is refused.
 constexpr std::uint32_t kFlagMetadata = 1u;
 constexpr std::uint32_t kFlagInt16Weights = 2u;
 constexpr std::uint32_t kFlagElementInputs = 4u;
 constexpr std::uint32_t kFlagNormQ15 = 8u;
 constexpr std::uint32_t kFlagWideResidual = 16u;
+constexpr std::uint32_t kFlagInt16InputLayers = 32u;
 // The layout flags of kind 4 (everything but the metadata bit).
-constexpr std::uint32_t kInt8LayoutFlags = kFlagInt16Weights | kFlagElementInputs | kFlagNormQ15 | kFlagWideResidual;
+constexpr std::uint32_t kInt8LayoutFlags =
+    kFlagInt16Weights | kFlagElementInputs | kFlagNormQ15 | kFlagWideResidual | kFlagInt16InputLayers;
 
 enum class ModelKind : std::uint16_t {
   kJepa = 1,  // LeWM / EB-JEPA: deterministic latent, SPEC section 2
