@@ -5,15 +5,19 @@
 # firmware/m7_tick and runs it with `-icount shift=0`. Prints instructions per tick,
 # the replay hash against the host's, and the image's flash and RAM.
 # Usage: scripts/m7_tick.sh [lewm|ebjepa] [latent bits 8|16] [activation bits 8|16] [weight bits 8|16]
-# The defaults, lewm 16 16 16, run the shipped models/so101_pick_insert/lewm.int8.dcm
-# itself (scripts/quantize_models.sh); other variants are quantized here with the same
-# calibration (the all-int8 LeWM: scripts/m7_tick.sh lewm 8 8 8).
+#                           [more dreamchunk quantize options...]
+# The defaults, lewm 16 16 8 (int16 input layers and GPTQ rounding by the quantizer's
+# defaults), run the shipped models/so101_pick_insert/lewm.int8.dcm itself
+# (scripts/quantize_models.sh); other variants are quantized here with the same
+# calibration (the all-int8 LeWM: scripts/m7_tick.sh lewm 8 8 8; the int16-weight one:
+# scripts/m7_tick.sh lewm 16 16 16).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 wm=${1:-lewm}
 latent_bits=${2:-16}
 activation_bits=${3:-16}
-weight_bits=${4:-16}
+weight_bits=${4:-8}
+shift $(($# < 4 ? $# : 4))
 work=$PWD/build/m7_tick
 bin=build/host/sim_host/dreamchunk
 mkdir -p "$work"
@@ -25,13 +29,14 @@ cmake --build build/host --target dreamchunk -j1 > /dev/null
 [ -f "$work/heldout.bin" ] || "$bin" collect --task so101_pick_insert --episodes 10 --sigma-e 0.2 --backlash-deg 1 \
     --seed 101 --out "$work/heldout.bin" > /dev/null
 model="$work/${wm}_int8.dcm"
-if [ "$wm/$latent_bits/$activation_bits/$weight_bits" = lewm/16/16/16 ] && [ -f models/so101_pick_insert/lewm.int8.dcm ]; then
+if [ "$wm/$latent_bits/$activation_bits/$weight_bits" = lewm/16/16/8 ] && [ $# -eq 0 ] &&
+    [ -f models/so101_pick_insert/lewm.int8.dcm ]; then
   model=$PWD/models/so101_pick_insert/lewm.int8.dcm
   "$bin" info "$model" | head -1
 else
   "$bin" quantize --in "models/so101_pick_insert/$wm.dcm" --calib "$work/calib.bin" --out "$model" \
       --heldout "$work/heldout.bin" --latent-bits "$latent_bits" --activation-bits "$activation_bits" \
-      --weight-bits "$weight_bits"
+      --weight-bits "$weight_bits" "$@"
 fi
 "$bin" m7-record --int8 "$model" --demos "$work/heldout.bin" --out "$work/recording.bin" --ticks 120
 

@@ -73,34 +73,53 @@ void linear_m7(const std::int8_t* W, const std::int32_t* bias, const std::int32_
       const std::int8_t* w0 = W + static_cast<long>(o) * in;
       const std::int8_t* w1 = w0 + in;
       std::int32_t a0 = bias[o], a1 = bias[o + 1];
-      if (groups > 0) {
-        // Per group of four inputs: LDRD of the packed row, two weight words, four
-        // SXTB16 (the rotate is the instruction's own operand) and four SMLAD: 8 MACs
-        // in 13 instructions with the loop. GCC does not fold the rotate by itself.
-        const std::uint32_t* xp = xr;
-        const std::int8_t* p0 = w0;
-        const std::int8_t* p1 = w1;
-        std::uint32_t x02, x13, u0, u1, t;
-        int count = groups;
+      const std::uint32_t* xp = xr;
+      const std::int8_t* p0 = w0;
+      const std::int8_t* p1 = w1;
+      if (groups >= 2) {
+        // Per eight inputs: two LDRD of the packed row, two weight words per output, each
+        // unpacked by SXTB16 (rotated first, then in place) into four SMLAD per output:
+        // 16 MACs in 24 instructions with the loop (13 per 8 with four inputs a turn).
+        // GCC does not fold the rotate by itself.
+        std::uint32_t x02, x13, x46, x57, u, t;
+        int count = groups / 2;
         __asm__ volatile(
             "1:\n"
             "ldrd %[x02], %[x13], [%[xp]], #8\n"
-            "ldr %[u0], [%[p0]], #4\n"
-            "ldr %[u1], [%[p1]], #4\n"
-            "sxtb16 %[t], %[u0]\n"
-            "smlad %[a0], %[t], %[x02], %[a0]\n"
-            "sxtb16 %[t], %[u0], ror #8\n"
+            "ldrd %[x46], %[x57], [%[xp]], #8\n"
+            "ldr %[u], [%[p0]], #4\n"
+            "sxtb16 %[t], %[u], ror #8\n"
+            "sxtb16 %[u], %[u]\n"
+            "smlad %[a0], %[u], %[x02], %[a0]\n"
             "smlad %[a0], %[t], %[x13], %[a0]\n"
-            "sxtb16 %[t], %[u1]\n"
-            "smlad %[a1], %[t], %[x02], %[a1]\n"
-            "sxtb16 %[t], %[u1], ror #8\n"
+            "ldr %[u], [%[p0]], #4\n"
+            "sxtb16 %[t], %[u], ror #8\n"
+            "sxtb16 %[u], %[u]\n"
+            "smlad %[a0], %[u], %[x46], %[a0]\n"
+            "smlad %[a0], %[t], %[x57], %[a0]\n"
+            "ldr %[u], [%[p1]], #4\n"
+            "sxtb16 %[t], %[u], ror #8\n"
+            "sxtb16 %[u], %[u]\n"
+            "smlad %[a1], %[u], %[x02], %[a1]\n"
             "smlad %[a1], %[t], %[x13], %[a1]\n"
+            "ldr %[u], [%[p1]], #4\n"
+            "sxtb16 %[t], %[u], ror #8\n"
+            "sxtb16 %[u], %[u]\n"
+            "smlad %[a1], %[u], %[x46], %[a1]\n"
+            "smlad %[a1], %[t], %[x57], %[a1]\n"
             "subs %[count], %[count], #1\n"
             "bne 1b\n"
             : [a0] "+r"(a0), [a1] "+r"(a1), [xp] "+r"(xp), [p0] "+r"(p0), [p1] "+r"(p1), [count] "+r"(count),
-              [x02] "=&r"(x02), [x13] "=&r"(x13), [u0] "=&r"(u0), [u1] "=&r"(u1), [t] "=&r"(t)
+              [x02] "=&r"(x02), [x13] "=&r"(x13), [x46] "=&r"(x46), [x57] "=&r"(x57), [u] "=&r"(u), [t] "=&r"(t)
             :
             : "cc", "memory");
+      }
+      if (groups % 2 != 0) {  // the odd group of four
+        const std::uint32_t u0 = load_u32(p0), u1 = load_u32(p1);
+        a0 = __smlad(__sxtb16(u0), xp[0], a0);
+        a0 = __smlad(__sxtb16(ror8(u0)), xp[1], a0);
+        a1 = __smlad(__sxtb16(u1), xp[0], a1);
+        a1 = __smlad(__sxtb16(ror8(u1)), xp[1], a1);
       }
       for (int i = tail; i < in; ++i) {
         a0 += w0[i] * x[i];

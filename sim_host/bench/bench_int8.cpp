@@ -5,8 +5,10 @@
 //   predict       one batched dream phase, N predictor evaluations
 //   match         the nearest of N dreams (float L2 / exact int32 L2)
 //
-// at N = 1, 5, 10, 20, 30 in one run (int8 and the shipped 16/16/16-bit variant), plus
-// the MAC rate of each predict row against this core's measured MAC peak (peak_* rows). `--tick-callgrind` (`--tick-callgrind-wide`: 16/16/16 bits) instead
+// at N = 1, 5, 10, 20, 30 in one run (all-int8, the shipped variant: int16 latent and
+// activations, int8 weights but the int16 input layers, GPTQ-rounded, and the
+// 16/16/16-bit one), plus the MAC rate of each predict row against this core's measured
+// MAC peak (peak_* rows). `--tick-callgrind` (`--tick-callgrind-shipped`, `--tick-callgrind-wide`: 16/16/16 bits) instead
 // runs 300 SO-101 ticks (N = 10, chunk 30, d = 1) through the int8 execution cycle, with
 // the tick in `int8_control_tick` for valgrind --toggle-collect (scripts/bench_int8.sh).
 #include <benchmark/benchmark.h>
@@ -39,8 +41,13 @@ struct Setup {
   dc::JepaInt8Model<Caps> qm;
   dc::CandidatePool<Caps, float> fpool;
   dc::CandidatePool<Caps, std::int8_t> qpool;
-  // The shipped variant (models/so101_pick_insert/lewm.int8.dcm): int16 latent,
-  // activations and weights, quantized the same way.
+  // The shipped variant (models/so101_pick_insert/lewm.int8.dcm): int16 latent and
+  // activations, int8 weights (int16 input layers, GPTQ), quantized the same way.
+  std::vector<std::uint8_t> shipped_file;
+  dc::ModelView shipped_view;
+  dc::JepaInt16LatentModel<Caps> qs;
+  dc::CandidatePool<Caps, std::int16_t> spool;
+  // int16 latent, activations and weights.
   std::vector<std::uint8_t> wide_file;
   dc::ModelView wide_view;
   dc::JepaInt16LatentModel<Caps> qw;
@@ -63,9 +70,14 @@ Setup& setup() {
       std::fprintf(stderr, "bench_int8: setup failed: %s\n", error.c_str());
       std::abort();
     }
-    dc::quant::QuantizeOptions wide;
+    dc::quant::QuantizeOptions shipped, wide;
+    shipped.latent_bits = shipped.activation_bits = 16;  // weights 8, the rest by default
     wide.latent_bits = wide.activation_bits = wide.weight_bits = 16;
-    if (!dc::quant::quantize_jepa(p->float_file.view, calib, wide, "{}", &p->wide_file, &rep, &error) ||
+    if (!dc::quant::quantize_jepa(p->float_file.view, calib, shipped, "{}", &p->shipped_file, &rep, &error) ||
+        dc::parse_model(dc::ByteSpan{p->shipped_file.data(), p->shipped_file.size()}, &p->shipped_view) !=
+            dc::Error::kOk ||
+        p->qs.bind(p->shipped_view) != dc::Error::kOk ||
+        !dc::quant::quantize_jepa(p->float_file.view, calib, wide, "{}", &p->wide_file, &rep, &error) ||
         dc::parse_model(dc::ByteSpan{p->wide_file.data(), p->wide_file.size()}, &p->wide_view) != dc::Error::kOk ||
         p->qw.bind(p->wide_view) != dc::Error::kOk) {
       std::fprintf(stderr, "bench_int8: setup failed: %s\n", error.c_str());
@@ -76,16 +88,19 @@ Setup& setup() {
     for (float& a : p->fpool.actions) a = 0.5f * rng.uniform() - 0.25f;
     std::memcpy(p->qpool.actions, p->fpool.actions, sizeof p->fpool.actions);
     std::memcpy(p->wpool.actions, p->fpool.actions, sizeof p->fpool.actions);
+    std::memcpy(p->spool.actions, p->fpool.actions, sizeof p->fpool.actions);
     const int dim = p->fm.latent_dim();
     for (int n = 0; n < Caps::kMaxCandidates; ++n) {
       p->fm.encode(p->obs.data() + static_cast<std::size_t>(n) * 13, p->fpool.phase(0) + n * Caps::kMaxLatent);
       p->qm.encode(p->obs.data() + static_cast<std::size_t>(n) * 13, p->qpool.phase(0) + n * Caps::kMaxLatent);
       p->qw.encode(p->obs.data() + static_cast<std::size_t>(n) * 13, p->wpool.phase(0) + n * Caps::kMaxLatent);
+      p->qs.encode(p->obs.data() + static_cast<std::size_t>(n) * 13, p->spool.phase(0) + n * Caps::kMaxLatent);
     }
     (void)dim;
-    std::printf("int8 linear twin: %s, norms: %s; float file %zu B, int8 file %zu B, 16/16/16-bit file %zu B\n",
+    std::printf("int8 linear twin: %s, norms: %s; float file %zu B, int8 file %zu B, shipped (16/16/8) file %zu B, "
+                "16/16/16-bit file %zu B\n",
                 dc::q::linear_variant(), dc::q::norm_variant(), p->float_file.size, p->int8_file.size(),
-                p->wide_file.size());
+                p->shipped_file.size(), p->wide_file.size());
     return p;
   }();
   return *s;
@@ -123,16 +138,19 @@ void encode_int8(benchmark::State& state) {
     benchmark::DoNotOptimize(z);
   }
 }
-void encode_w16(benchmark::State& state) {
-  Setup& s = setup();
+template <class Model>
+void run_encode16(benchmark::State& state, Model& m) {
   std::int16_t z[Caps::kMaxLatent];
   for (auto _ : state) {
-    s.qw.encode(s.obs.data(), z);
+    m.encode(setup().obs.data(), z);
     benchmark::DoNotOptimize(z);
   }
 }
+void encode_shipped(benchmark::State& state) { run_encode16(state, setup().qs); }
+void encode_w16(benchmark::State& state) { run_encode16(state, setup().qw); }
 void predict_float(benchmark::State& state) { run_predict(state, setup().fm, setup().fpool); }
 void predict_int8(benchmark::State& state) { run_predict(state, setup().qm, setup().qpool); }
+void predict_shipped(benchmark::State& state) { run_predict(state, setup().qs, setup().spool); }
 void predict_w16(benchmark::State& state) { run_predict(state, setup().qw, setup().wpool); }
 void match_float(benchmark::State& state) {
   Setup& s = setup();
@@ -217,9 +235,11 @@ BENCHMARK(peak_vpdpwssd)->Unit(benchmark::kMicrosecond);
 #define DC_SWEEP ->Arg(1)->Arg(5)->Arg(10)->Arg(20)->Arg(30)->Unit(benchmark::kMicrosecond)
 BENCHMARK(encode_float)->Unit(benchmark::kMicrosecond);
 BENCHMARK(encode_int8)->Unit(benchmark::kMicrosecond);
+BENCHMARK(encode_shipped)->Unit(benchmark::kMicrosecond);
 BENCHMARK(encode_w16)->Unit(benchmark::kMicrosecond);
 BENCHMARK(predict_float) DC_SWEEP;
 BENCHMARK(predict_int8) DC_SWEEP;
+BENCHMARK(predict_shipped) DC_SWEEP;
 BENCHMARK(predict_w16) DC_SWEEP;
 BENCHMARK(match_float) DC_SWEEP;
 BENCHMARK(match_int8) DC_SWEEP;
@@ -251,7 +271,8 @@ extern "C" __attribute__((noinline)) void int8_control_tick(const float* obs) {
     tick(g_tick_cycle, obs);
 }
 
-int tick_callgrind(bool wide) {
+// view: the all-int8 file (int8 latent) or one of the int16-latent ones.
+int tick_callgrind(const dc::ModelView& view, bool wide, const char* what) {
   Setup& s = setup();
   dc::CycleConfig c;
   c.candidates = 10;
@@ -259,9 +280,9 @@ int tick_callgrind(bool wide) {
   c.execution_horizon = 30;
   c.inference_delay = 1;
   g_wide = wide;
-  if (wide ? (g_wide_tick_model.bind(s.wide_view) != dc::Error::kOk ||
+  if (wide ? (g_wide_tick_model.bind(view) != dc::Error::kOk ||
               g_wide_tick_cycle.configure(c, &g_wide_tick_model) != dc::Error::kOk)
-           : (g_tick_model.bind(s.int8_view) != dc::Error::kOk ||
+           : (g_tick_model.bind(view) != dc::Error::kOk ||
               g_tick_cycle.configure(c, &g_tick_model) != dc::Error::kOk))
     return 1;
   std::memcpy(g_chunks, s.fpool.actions, sizeof g_chunks);
@@ -272,15 +293,18 @@ int tick_callgrind(bool wide) {
   for (dc::TensorId id : {dc::TensorId::kActW0, dc::TensorId::kActW1, dc::TensorId::kPredW0, dc::TensorId::kPredW1, dc::TensorId::kPredW2})
     predict += static_cast<long>(s.int8_view.spec(id)->rows) * s.int8_view.spec(id)->cols;
   std::printf("300 %s ticks done (linear twin %s); MACs: encode %ld, one predictor step %ld, worst tick (encode + 10 steps + match) %ld\n",
-              wide ? "16/16/16-bit" : "int8", dc::q::linear_variant(), encode, predict, encode + 10 * predict + 10 * 128);
+              what, dc::q::linear_variant(), encode, predict, encode + 10 * predict + 10 * 128);
   return 0;
 }
 
 }  // namespace
 
 int main(int argc, char** argv) {
-  if (argc > 1 && std::strcmp(argv[1], "--tick-callgrind") == 0) return tick_callgrind(false);
-  if (argc > 1 && std::strcmp(argv[1], "--tick-callgrind-wide") == 0) return tick_callgrind(true);
+  if (argc > 1 && std::strcmp(argv[1], "--tick-callgrind") == 0) return tick_callgrind(setup().int8_view, false, "int8");
+  if (argc > 1 && std::strcmp(argv[1], "--tick-callgrind-shipped") == 0)
+    return tick_callgrind(setup().shipped_view, true, "shipped 16/16/8-bit");
+  if (argc > 1 && std::strcmp(argv[1], "--tick-callgrind-wide") == 0)
+    return tick_callgrind(setup().wide_view, true, "16/16/16-bit");
   benchmark::Initialize(&argc, argv);
   benchmark::RunSpecifiedBenchmarks();
   return 0;

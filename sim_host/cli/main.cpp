@@ -392,15 +392,16 @@ int main(int argc, char** argv) {
                  "Predictor residual pred(.) + z: wide (int32, 4x finer than pred's own step, where it fits), narrow "
                  "(int16), or auto (wide with a 16-bit latent)")
       ->capture_default_str()->check(CLI::IsMember({"auto", "wide", "narrow"}));
-  int qz_input_layer_bits = 8;
+  std::string qz_input_layer_bits = "auto";
   qz->add_option("--input-layer-bits", qz_input_layer_bits,
-                 "Weights of the input layers enc.w0 and act.w0: 16 keeps them int16 with --weight-bits 8")
-      ->capture_default_str()->check(CLI::IsMember({8, 16}));
-  std::string qz_rounding = "nearest";
+                 "Weights of the input layers enc.w0 and act.w0 with --weight-bits 8: 16, 8, or auto (16 with a "
+                 "16-bit latent)")
+      ->capture_default_str()->check(CLI::IsMember({"auto", "8", "16"}));
+  std::string qz_rounding = "auto";
   qz->add_option("--weight-rounding", qz_rounding,
-                 "How weights become integers: nearest (each to its nearest step) or gptq (GPTQ on the calibration "
-                 "inputs, with bias correction; JEPA only)")
-      ->capture_default_str()->check(CLI::IsMember({"nearest", "gptq"}));
+                 "How weights become integers: nearest (each to its nearest step), gptq (GPTQ on the calibration "
+                 "inputs, with bias correction; JEPA only), or auto (gptq with 8-bit weights)")
+      ->capture_default_str()->check(CLI::IsMember({"auto", "nearest", "gptq"}));
   qz->add_option("--gptq-damp", qz_opt.gptq_damp, "GPTQ's dampening, x the input covariance's mean diagonal")
       ->capture_default_str()->check(CLI::Range(1e-6, 10.0));
   int qz_diag_bits = 0;
@@ -421,9 +422,11 @@ int main(int argc, char** argv) {
     std::string error;
     qz_opt.element_inputs = qz_input_steps == "element";
     using Choice = dc::quant::QuantizeOptions::Choice;
-    qz_opt.wide_input_layers = qz_input_layer_bits == 16 ? Choice::kOn : Choice::kOff;
-    qz_opt.weight_rounding = qz_rounding == "gptq" ? dc::quant::QuantizeOptions::Rounding::kGptq
-                                                   : dc::quant::QuantizeOptions::Rounding::kNearest;
+    qz_opt.wide_input_layers =
+        qz_input_layer_bits == "auto" ? Choice::kAuto : (qz_input_layer_bits == "16" ? Choice::kOn : Choice::kOff);
+    using Rounding = dc::quant::QuantizeOptions::Rounding;
+    qz_opt.weight_rounding =
+        qz_rounding == "auto" ? Rounding::kAuto : (qz_rounding == "gptq" ? Rounding::kGptq : Rounding::kNearest);
     qz_opt.norm_q15 = qz_norm_bits == "auto" ? Choice::kAuto : (qz_norm_bits == "15" ? Choice::kOn : Choice::kOff);
     qz_opt.wide_residual = qz_residual == "auto" ? Choice::kAuto : (qz_residual == "wide" ? Choice::kOn : Choice::kOff);
     if (!dc::train::load_model_file(qz_in, &fm, &error)) fail(qz_in + ": " + error);
@@ -433,16 +436,19 @@ int main(int argc, char** argv) {
     dc::quant::QuantizeReport rep;
     // The input file's kind decides: a float RSSM (kind 2) becomes kind 5, a JEPA kind 4.
     const bool rssm = fm.view.kind == dc::ModelKind::kRssm;
+    if (rssm && (qz_rounding == "gptq" || qz_input_layer_bits == "16"))
+      fail("--weight-rounding gptq and --input-layer-bits 16 are for JEPA models only");
     if (rssm ? !dc::quant::quantize_rssm(fm.view, calib, qz_opt, meta.dump(), &bytes, &rep, &error)
              : !dc::quant::quantize_jepa(fm.view, calib, qz_opt, meta.dump(), &bytes, &rep, &error))
       fail(error);
     FILE* f = std::fopen(qz_out.c_str(), "wb");
     if (f == nullptr || std::fwrite(bytes.data(), 1, bytes.size(), f) != bytes.size() || std::fclose(f) != 0) fail("cannot write " + qz_out);
     if (!dc::train::load_model_file(qz_out, &qm, &error)) fail(qz_out + " does not load back: " + error);
-    std::printf("%s: %zu bytes (float model %zu bytes), latent step %.6g, %zu encode + %zu dream calibration samples, %d saturated multipliers, %d coarsened weight channels, %s residual\n",
+    std::printf("%s: %zu bytes (float model %zu bytes), latent step %.6g, %zu encode + %zu dream calibration samples, %d saturated multipliers, %d coarsened weight channels, %s residual, %s weight rounding%s\n",
                 qz_out.c_str(), bytes.size(), fm.size, rep.latent_scale, rep.encode_samples, rep.predict_samples,
                 rep.saturated_multipliers, rep.coarsened_channels,
-                rep.wide_residual ? "wide" : (rep.wide_residual_refused ? "narrow (the wide sum would not fit)" : "narrow"));
+                rep.wide_residual ? "wide" : (rep.wide_residual_refused ? "narrow (the wide sum would not fit)" : "narrow"),
+                rep.gptq ? "GPTQ" : "nearest", rep.int16_input_layers ? ", int16 input layers" : "");
     if (!qz_heldout.empty()) {
       DemoSet held;
       if (!read_demos(qz_heldout, &held, &error)) fail(qz_heldout + ": " + error);

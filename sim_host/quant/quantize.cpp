@@ -136,7 +136,8 @@ bool quantize_jepa(const ModelView& fm, const sim::DemoSet& calib, const Quantiz
     return false;
   }
   Calibration c;
-  c.inputs = opt.weight_rounding == QuantizeOptions::Rounding::kGptq;
+  using Rounding = QuantizeOptions::Rounding;
+  c.inputs = opt.weight_rounding == Rounding::kGptq || (opt.weight_rounding == Rounding::kAuto && opt.weight_bits == 8);
   QuantizeReport rep;
   const auto steps = calib.observations.size() / static_cast<std::size_t>(m.obs);
   for (std::size_t t = 0; t < steps; ++t) {
@@ -244,6 +245,8 @@ bool quantize_jepa(const ModelView& fm, const sim::DemoSet& calib, const Quantiz
   b.layout_flags = (opt.element_inputs ? kFlagElementInputs : 0u) | (q15 ? kFlagNormQ15 : 0u) |
                    (rep.wide_residual ? kFlagWideResidual : 0u);
   if (!write_quantized(ModelKind::kJepaInt8, fm, b, metadata_json, file, &rep, error)) return false;
+  rep.gptq = b.gptq;
+  rep.int16_input_layers = b.wide_input_layers;
   rep.latent_scale = s_z;
   *report = rep;
   return true;

@@ -45,13 +45,15 @@ struct QuantizeOptions {
   // the LayerNorm (kFlagWideResidual) where the sum fits (2^18 of those steps); else both
   // rounded to the LayerNorm's int16 input. Auto: with an int16 latent.
   Choice wide_residual = Choice::kAuto;
-  // How the weights become integers: each to its nearest step, or GPTQ on the
-  // calibration inputs with bias correction (quant/gptq.hpp; JEPA only).
   // The input layers enc.w0 and act.w0 in int16 with int8 weights elsewhere
-  // (kFlagInt16InputLayers). Auto: with int8 weights and an int16 latent.
-  Choice wide_input_layers = Choice::kOff;
-  enum class Rounding { kNearest, kGptq };
-  Rounding weight_rounding = Rounding::kNearest;
+  // (kFlagInt16InputLayers; with few columns their int8 rounding cannot average out).
+  // Auto: with int8 weights and an int16 latent.
+  Choice wide_input_layers = Choice::kAuto;
+  // How the weights become integers: each to its nearest step, or GPTQ on the
+  // calibration inputs with bias correction (quant/gptq.hpp; JEPA only). Auto: GPTQ with
+  // int8 weights (measured: docs/quantization.md), nearest with int16 ones.
+  enum class Rounding { kAuto, kNearest, kGptq };
+  Rounding weight_rounding = Rounding::kAuto;
   double gptq_damp = 0.01;  // GPTQ's dampening, x the input covariance's mean diagonal
 };
 
@@ -63,6 +65,8 @@ struct QuantizeReport {
   int coarsened_channels = 0;     // weight steps widened so that the int32 bias fits
   bool wide_residual = false;     // kFlagWideResidual set (asked for, and the sum fits)
   bool wide_residual_refused = false;  // asked for (or auto), but the sum would not fit
+  bool gptq = false;                  // the weights were GPTQ-rounded
+  bool int16_input_layers = false;    // kFlagInt16InputLayers set
 };
 
 // float model view (kind 1) + demonstrations -> int8 model file bytes (kind 4).

@@ -587,8 +587,9 @@ std::uint32_t golden_run(Model& model, Cycle& cycle, int latent_bits, std::uint3
   }
   REQUIRE(model.bind(g_view) == Error::kOk);
   const test::GoldenCounts g = test::golden_cycle<TestCaps>(model, cycle, 2026);
-  std::printf("golden hash, int%d latent, int%d weights, layout flags 0x%x: 0x%08x (%d matched ticks, %d with distinct dreams)\n",
-              latent_bits, (layout_flags & kFlagInt16Weights) != 0 ? 16 : 8, static_cast<unsigned>(layout_flags),
+  std::printf("golden hash, int%d latent, int%d weights%s, layout flags 0x%x: 0x%08x (%d matched ticks, %d with distinct dreams)\n",
+              latent_bits, (layout_flags & kFlagInt16Weights) != 0 ? 16 : 8,
+              (layout_flags & kFlagInt16InputLayers) != 0 ? " (int16 input layers)" : "", static_cast<unsigned>(layout_flags),
               static_cast<unsigned>(g.hash), g.matched, g.distinct);
   return g.hash;
 }
@@ -617,11 +618,25 @@ TEST_CASE("golden: per-element inputs and Q15 norms hash the same on every targe
 }
 
 TEST_CASE("golden: the shipped layout (and the wide residual) hashes the same on every target") {
-  const std::uint32_t h = golden_run(g_model16, g_cycle16, 16, kInt8LayoutFlags);
+  const std::uint32_t h =
+      golden_run(g_model16, g_cycle16, 16, kFlagInt16Weights | kFlagElementInputs | kFlagNormQ15 | kFlagWideResidual);
   CHECK(h != 0xb4325bffu);
   CHECK(h == 0x5c87f257u);
   // int8 latent and weights with every other layout flag.
   CHECK(golden_run(g_model, g_cycle, 8, kFlagElementInputs | kFlagNormQ15 | kFlagWideResidual) == 0x26ba7b12u);
+}
+
+TEST_CASE("golden: int8 weights with int16 input layers hash the same on every target") {
+  // The layout of the int8-weight LeWM (docs/quantization.md): int16 latent, int16 enc.w0
+  // and act.w0, every other weight int8.
+  constexpr std::uint32_t kFlags = kFlagElementInputs | kFlagNormQ15 | kFlagWideResidual | kFlagInt16InputLayers;
+  const std::uint32_t h = golden_run(g_model16, g_cycle16, 16, kFlags);
+  REQUIRE(g_view.tensor_i16(TensorId::kEncW0) != nullptr);
+  REQUIRE(g_view.tensor_i16(TensorId::kActW0) != nullptr);
+  REQUIRE(g_view.tensor_i8(TensorId::kEncW1) != nullptr);
+  REQUIRE(g_view.tensor_i8(TensorId::kPredW0) != nullptr);
+  CHECK(h != golden_run(g_model16, g_cycle16, 16, kFlags & ~kFlagInt16InputLayers));
+  CHECK(h == 0x575efde3u);
 }
 
 TEST_CASE("wide residual: LayerNorm of int32 rows equals the int16 one on int16 values; the sum is exact") {
@@ -670,10 +685,14 @@ TEST_CASE("per-element input tables: named errors, and the flags belong to kind 
   put_i32(g_wide_file + off + 12, q::kMaxShift + 1);
   reseal(g_wide_file, n);
   CHECK(parse_model(ByteSpan{g_wide_file, n}, &v) == Error::kBadRequantShift);
-  for (std::uint32_t f : {kFlagElementInputs, kFlagNormQ15, kFlagWideResidual, std::uint32_t{32}}) {
+  for (std::uint32_t f : {kFlagElementInputs, kFlagNormQ15, kFlagWideResidual, kFlagInt16InputLayers}) {
     CHECK(write_model_raw(ModelKind::kJepa, g_view.dims, 1e-6f, 1e-5f, fill_wide, &ctx, g_wide_file, sizeof g_wide_file,
                           &n, nullptr, 0, f) == Error::kUnsupportedVersion);
+    // The RSSM's kind 5 has its weight width only.
+    CHECK(model_file_size(ModelKind::kRssmInt8, test::small_rssm_dims(), 0, f) == 0);
   }
+  // A bit no kind knows.
+  CHECK(model_file_size(ModelKind::kJepaInt8, g_view.dims, 0, kInt8LayoutFlags << 1) == 0);
   // The wide residual's int64 sums bound the latent width.
   ModelDims wide_latent = test::small_jepa_dims();
   wide_latent[kDimLatent] = q::kWideResidualMaxDim + 1;

@@ -123,6 +123,8 @@ inline std::size_t make_int8_seeded_model(const ModelDims& dims, std::uint64_t s
 // kind 4 or 5: w16 = 256 w8 + a seeded low byte, bias x 256, pre-shift 8, so the
 // activations stay in the seeded ranges and the low bytes and the narrowing's rounding
 // change every result.
+// With kFlagInt16InputLayers alone only enc.w0 and act.w0 (and their biases and rq rows)
+// are widened so.
 // With kFlagElementInputs the four input tables are seeded: offsets within +-0.25 (Q8.24),
 // steps giving the per-tensor inputs' ~8000 int16 steps per unit (2^8 more fractional bits).
 struct WideFromInt8 {
@@ -152,9 +154,12 @@ inline void fill_wide(void* ctx, const TensorSpec& spec, void* dst) {
   for (int i = 0; i < v.tensor_count; ++i)
     if (v.specs[i].id == spec.id) bytes = v.bytes[i];
   const char* name = tensor_name(spec.id);
-  if ((c->flags & kFlagInt16Weights) == 0) {
+  // kFlagInt16InputLayers widens enc.w0 and act.w0 only (their rq rows have 3 columns).
+  const bool all = (c->flags & kFlagInt16Weights) != 0, inputs = (c->flags & kFlagInt16InputLayers) != 0;
+  const bool widened_bias = all || (inputs && (spec.id == TensorId::kEncB0 || spec.id == TensorId::kActB0));
+  if (!all && !inputs) {
     std::memcpy(dst, bytes, count * dtype_size(spec.dtype));
-  } else if (std::strstr(name, ".rq") != nullptr) {
+  } else if (std::strstr(name, ".rq") != nullptr && spec.cols == 3 && src->cols == 2) {
     auto* rq = static_cast<std::int32_t*>(dst);
     const auto* r8 = reinterpret_cast<const std::int32_t*>(bytes);
     for (std::uint32_t o = 0; o < spec.rows; ++o) {
@@ -169,8 +174,8 @@ inline void fill_wide(void* ctx, const TensorSpec& spec, void* dst) {
       const std::int32_t v16 = w8[i] * 256 + (-128 + static_cast<std::int32_t>(c->rng.bounded(256)));
       w[i] = static_cast<std::int16_t>(v16 < -32767 ? -32767 : (v16 > 32767 ? 32767 : v16));
     }
-  } else if (std::strstr(name, ".b") != nullptr && std::strstr(name, "ln.") == nullptr && spec.cols == 1 &&
-             spec.dtype == DType::kI32 && spec.id != TensorId::kQParams) {
+  } else if (widened_bias && std::strstr(name, ".b") != nullptr && std::strstr(name, "ln.") == nullptr &&
+             spec.cols == 1 && spec.dtype == DType::kI32 && spec.id != TensorId::kQParams) {
     auto* b = static_cast<std::int32_t*>(dst);
     const auto* b8 = reinterpret_cast<const std::int32_t*>(bytes);
     for (std::size_t i = 0; i < count; ++i) b[i] = b8[i] * 256;

@@ -7,3 +7,5 @@ target_compile_definitions(sim_quantize PRIVATE DC_TEST_DATA_DIR="${PROJECT_SOUR
 if(DC_SANITIZE)
   target_compile_definitions(sim_quantize PRIVATE DC_QUANTIZE_TEST_ONE_CASE=1)
 endif()
+# GPTQ weight rounding (quant/gptq.cpp) against nearest rounding, on synthetic layers.
+dc_add_doctest(NAME sim_gptq SOURCES test_gptq.cpp LIBS dc_sim)

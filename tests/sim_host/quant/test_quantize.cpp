@@ -29,7 +29,8 @@ void load_test_demos(const char* name, sim::DemoSet* d) {
 
 // wm "rssm": quantize_rssm (kind 5; latent_bits does not apply), else quantize_jepa.
 void check_model(const char* wm, int latent_bits = 8, int activation_bits = 8, double agreement_floor = 0.5,
-                 int weight_bits = 8, double max_rel_error = 0.1, bool element_inputs = true) {
+                 int weight_bits = 8, double max_rel_error = 0.1, bool element_inputs = true,
+                 bool int16_input_layers = false, bool gptq = false) {
   const bool rssm = std::string(wm) == "rssm";
   train::LoadedModel fm, pm;
   sim::DemoSet calib, held;
@@ -47,6 +48,8 @@ void check_model(const char* wm, int latent_bits = 8, int activation_bits = 8, d
   using Choice = quant::QuantizeOptions::Choice;
   opt.element_inputs = element_inputs;  // kind 4 only, as the two below
   opt.norm_q15 = opt.wide_residual = element_inputs ? Choice::kAuto : Choice::kOff;
+  opt.wide_input_layers = int16_input_layers ? Choice::kOn : Choice::kOff;
+  opt.weight_rounding = gptq ? quant::QuantizeOptions::Rounding::kGptq : quant::QuantizeOptions::Rounding::kNearest;
   const auto quantize = rssm ? quant::quantize_rssm : quant::quantize_jepa;
   INFO(error);
   REQUIRE(quantize(fm.view, calib, opt, "{}", &a, &rep, &error));
@@ -65,13 +68,22 @@ void check_model(const char* wm, int latent_bits = 8, int activation_bits = 8, d
   // Auto: Q15 norms with 16-bit activations or latent, the wide residual with a 16-bit latent.
   const bool q15 = element_inputs && (activation_bits == 16 || latent_bits == 16);
   const std::uint32_t jepa_flags = (element_inputs ? kFlagElementInputs : 0u) | (q15 ? kFlagNormQ15 : 0u) |
-                                   (rep.wide_residual ? kFlagWideResidual : 0u);
+                                   (rep.wide_residual ? kFlagWideResidual : 0u) |
+                                   (int16_input_layers && weight_bits == 8 ? kFlagInt16InputLayers : 0u);
+  // kFlagInt16InputLayers: enc.w0 and act.w0 int16, every other weight int8.
+  if (!rssm && int16_input_layers && weight_bits == 8) {
+    CHECK(qv.tensor_i16(TensorId::kEncW0) != nullptr);
+    CHECK(qv.tensor_i16(TensorId::kActW0) != nullptr);
+    CHECK(qv.tensor_i8(TensorId::kEncW1) != nullptr);
+    CHECK(qv.tensor_i8(TensorId::kPredW0) != nullptr);
+  }
   CHECK((qv.flags & kInt8LayoutFlags) == ((weight_bits == 16 ? kFlagInt16Weights : 0u) | (rssm ? 0u : jepa_flags)));
   // The wide residual fits the LeWM (and is taken); EB-JEPA's small predictor output does not.
   CHECK(rep.wide_residual == (element_inputs && latent_bits == 16 && std::string(wm) == "lewm"));
-  std::printf("%s int8 (latent %d, activations %d, weights %d bits, %s inputs, Q%d norms) vs float, N = 10, %zu held-out ticks: same choice %.1f %% (float on the latent grid %.1f %%; clear-margin ticks %.1f %%); "
+  std::printf("%s int8 (latent %d, activations %d, weights %d bits%s, %s rounding, %s inputs, Q%d norms) vs float, N = 10, %zu held-out ticks: same choice %.1f %% (float on the latent grid %.1f %%; clear-margin ticks %.1f %%); "
               "latent relative error encode %.4f, dreams 1 step %.4f, %d steps %.4f\n",
-              wm, latent_bits, activation_bits, weight_bits, rssm ? "tensor" : (element_inputs ? "element" : "tensor"),
+              wm, latent_bits, activation_bits, weight_bits, int16_input_layers ? " (input layers 16)" : "",
+              gptq ? "GPTQ" : "nearest", rssm ? "tensor" : (element_inputs ? "element" : "tensor"),
               !rssm && q15 ? 15 : 11, ar.ticks, 100.0 * agree, 100.0 * static_cast<double>(ar.grid_agreeing) / static_cast<double>(ar.ticks),
               100.0 * static_cast<double>(ar.clear_agreeing) / static_cast<double>(ar.clear_ticks),
               ar.encode_rel_error, ar.dream_rel_error_first, ar.chunk - 1, ar.dream_rel_error_last);
@@ -91,6 +103,11 @@ TEST_CASE("quantize: EB-JEPA") { check_model("ebjepa"); }
 TEST_CASE("quantize: LeWM, int16 latent and activations") { check_model("lewm", 16, 16, 0.85); }
 // The shipped variant (models/so101_pick_insert/lewm.int8.dcm, scripts/quantize_models.sh).
 TEST_CASE("quantize: LeWM, int16 latent, activations and weights") { check_model("lewm", 16, 16, 0.98, 16); }
+// int8 weights but the input layers', GPTQ-rounded: the variant with int8 weights that
+// agrees (docs/quantization.md).
+TEST_CASE("quantize: LeWM, 16 / 16 / 8 bits, int16 input layers, GPTQ") {
+  check_model("lewm", 16, 16, 0.98, 8, 0.1, true, true, true);
+}
 // The layout before per-element inputs and Q15 norms (flags 0 / kFlagInt16Weights only).
 TEST_CASE("quantize: LeWM, 16 / 16 / 16 bits, per-tensor inputs and Q11 norms") {
   check_model("lewm", 16, 16, 0.97, 16, 0.1, false);
