@@ -311,10 +311,67 @@ void linear_sse2(const std::int16_t* W, const std::int32_t* bias, const std::int
 namespace {
 using x86::hsum_wide_avx2;
 
+// int16 weights with in <= 16 (the input layers of kFlagInt16InputLayers: 13 observation
+// or 6 action columns): one VPMADDWD per output covers its whole row (masked loads of
+// the in / 2 whole words, an odd last column added in scalar), and eight outputs' pair
+// sums are reduced together (high and low 16 bits as in linear_w16_avx2, one HADD tree).
+// The row-at-a-time loop below would spend its time in per-output horizontal sums.
+constexpr int kNarrowIn = 16;
+__attribute__((target("avx2"))) inline __m256i narrow_row(const std::int16_t* w, __m256i mask, __m256i xv) {
+  return _mm256_madd_epi16(_mm256_maskload_epi32(reinterpret_cast<const int*>(w), mask), xv);
+}
+// Lane k: the sum over the eight lanes of v[k].
+__attribute__((target("avx2"))) inline __m256i reduce8(const __m256i* v) {
+  const __m256i u0 = _mm256_hadd_epi32(_mm256_hadd_epi32(v[0], v[1]), _mm256_hadd_epi32(v[2], v[3]));
+  const __m256i u1 = _mm256_hadd_epi32(_mm256_hadd_epi32(v[4], v[5]), _mm256_hadd_epi32(v[6], v[7]));
+  return _mm256_add_epi32(_mm256_permute2x128_si256(u0, u1, 0x20), _mm256_permute2x128_si256(u0, u1, 0x31));
+}
+__attribute__((target("avx2"))) void linear_w16_narrow_avx2(const std::int16_t* W, const std::int32_t* bias,
+                                                            const std::int32_t* requant, int out, int in,
+                                                            const std::int16_t* X, int ldx, int n, std::int16_t* Y,
+                                                            int ldy, std::int32_t lo, std::int32_t hi) {
+  const int words = in / 2;
+  const bool odd = in % 2 != 0;
+  alignas(32) std::int32_t mask_words[8];
+  for (int k = 0; k < 8; ++k) mask_words[k] = k < words ? -1 : 0;
+  const __m256i mask = _mm256_load_si256(reinterpret_cast<const __m256i*>(mask_words));
+  const __m256i low16 = _mm256_set1_epi32(0xFFFF);
+  for (int r = 0; r < n; ++r) {
+    const std::int16_t* x = X + static_cast<long>(r) * ldx;
+    std::int16_t* y = Y + static_cast<long>(r) * ldy;
+    const __m256i xv = _mm256_maskload_epi32(reinterpret_cast<const int*>(x), mask);
+    auto finish = [&](int o, std::int64_t sum) {
+      if (odd) sum += static_cast<std::int32_t>(W[static_cast<long>(o) * in + in - 1]) * x[in - 1];
+      y[o] = requantize_wide(bias[o] + sum, requant + 3 * o, lo, hi);
+    };
+    int o = 0;
+    for (; o + 7 < out; o += 8) {
+      __m256i h[8], l[8];
+      for (int k = 0; k < 8; ++k) {
+        const __m256i p = narrow_row(W + static_cast<long>(o + k) * in, mask, xv);
+        h[k] = _mm256_srai_epi32(p, 16);
+        l[k] = _mm256_and_si256(p, low16);
+      }
+      alignas(32) std::int32_t hs[8], ls[8];
+      _mm256_store_si256(reinterpret_cast<__m256i*>(hs), reduce8(h));
+      _mm256_store_si256(reinterpret_cast<__m256i*>(ls), reduce8(l));
+      for (int k = 0; k < 8; ++k) finish(o + k, static_cast<std::int64_t>(hs[k]) * 65536 + ls[k]);
+    }
+    for (; o < out; ++o) {
+      const __m256i p = narrow_row(W + static_cast<long>(o) * in, mask, xv);
+      finish(o, hsum_wide_avx2(_mm256_srai_epi32(p, 16), _mm256_and_si256(p, low16)));
+    }
+  }
+}
+
 __attribute__((target("avx2"))) void linear_w16_avx2(const std::int16_t* W, const std::int32_t* bias,
                                                      const std::int32_t* requant, int out, int in,
                                                      const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy,
                                                      std::int32_t lo, std::int32_t hi) {
+  if (in <= kNarrowIn) {
+    linear_w16_narrow_avx2(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
+    return;
+  }
   const int tail = in / 16 * 16;
   const __m256i low16 = _mm256_set1_epi32(0xFFFF);
   for (int r = 0; r < n; ++r) {
@@ -737,7 +794,7 @@ void linear(const std::int16_t* W, const std::int32_t* bias, const std::int32_t*
 #elif DC_Q_LINEAR_NEON
   linear_w16_neon(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
 #elif DC_Q_LINEAR_SSE2
-  if (cpu_has_vnni())
+  if (cpu_has_vnni() && in > kNarrowIn)
     linear_w16_avx512(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
   else if (cpu_has_avx2())
     linear_w16_avx2(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
