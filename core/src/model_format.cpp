@@ -56,10 +56,8 @@ struct Specs {
   // Quantized Linear: int8 (int16 with kFlagInt16Weights) weight, int32 bias, [RMSNorm
   // gamma int16], requantization (2 or, with int16 weights, 3 int32 per channel), [SiLU table].
   bool wide_weights = false;
-  bool wide_input_layers = false;  // kind 4's kFlagInt16InputLayers: enc.w0 and act.w0 int16
-  bool wide(TensorId w) const {
-    return wide_weights || (wide_input_layers && (w == TensorId::kEncW0 || w == TensorId::kActW0));
-  }
+  bool wide_input_layers = false;  // kFlagInt16InputLayers: the input layers int16
+  bool wide(TensorId w) const { return wide_weights || (wide_input_layers && is_input_layer(w)); }
   void q_dense(TensorId w, TensorId rq, std::uint32_t out_dim, std::uint32_t in_dim) {
     add(w, out_dim, in_dim, wide(w) ? DType::kI16 : DType::kI8);
     add(static_cast<TensorId>(static_cast<int>(w) + 1), out_dim, 1, DType::kI32);
@@ -141,9 +139,9 @@ std::size_t dtype_size(DType t) {
 int expected_tensors(ModelKind kind, const ModelDims& d, TensorSpec* out, Error* err, std::uint32_t flags) {
   Specs s{out};
   *err = Error::kOk;
-  // Layout flags: kind 4 any of kInt8LayoutFlags, kind 5 only kFlagInt16Weights, others none.
+  // Layout flags: kind 4 any of kInt8LayoutFlags, kind 5 only the weight widths, others none.
   const std::uint32_t allowed = kind == ModelKind::kJepaInt8 ? kInt8LayoutFlags
-                                : kind == ModelKind::kRssmInt8 ? kFlagInt16Weights
+                                : kind == ModelKind::kRssmInt8 ? kFlagInt16Weights | kFlagInt16InputLayers
                                                                : 0u;
   if ((flags & ~allowed) != 0) {
     *err = Error::kUnsupportedVersion;

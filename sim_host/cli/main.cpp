@@ -400,7 +400,7 @@ int main(int argc, char** argv) {
   std::string qz_rounding = "auto";
   qz->add_option("--weight-rounding", qz_rounding,
                  "How weights become integers: nearest (each to its nearest step), gptq (GPTQ on the calibration "
-                 "inputs, with bias correction; JEPA only), or auto (gptq with 8-bit weights)")
+                 "inputs, with bias correction), or auto (gptq with 8-bit weights)")
       ->capture_default_str()->check(CLI::IsMember({"auto", "nearest", "gptq"}));
   qz->add_option("--gptq-damp", qz_opt.gptq_damp, "GPTQ's dampening, x the input covariance's mean diagonal")
       ->capture_default_str()->check(CLI::Range(1e-6, 10.0));
@@ -436,18 +436,18 @@ int main(int argc, char** argv) {
     dc::quant::QuantizeReport rep;
     // The input file's kind decides: a float RSSM (kind 2) becomes kind 5, a JEPA kind 4.
     const bool rssm = fm.view.kind == dc::ModelKind::kRssm;
-    if (rssm && (qz_rounding == "gptq" || qz_input_layer_bits == "16"))
-      fail("--weight-rounding gptq and --input-layer-bits 16 are for JEPA models only");
     if (rssm ? !dc::quant::quantize_rssm(fm.view, calib, qz_opt, meta.dump(), &bytes, &rep, &error)
              : !dc::quant::quantize_jepa(fm.view, calib, qz_opt, meta.dump(), &bytes, &rep, &error))
       fail(error);
     FILE* f = std::fopen(qz_out.c_str(), "wb");
     if (f == nullptr || std::fwrite(bytes.data(), 1, bytes.size(), f) != bytes.size() || std::fclose(f) != 0) fail("cannot write " + qz_out);
     if (!dc::train::load_model_file(qz_out, &qm, &error)) fail(qz_out + " does not load back: " + error);
-    std::printf("%s: %zu bytes (float model %zu bytes), latent step %.6g, %zu encode + %zu dream calibration samples, %d saturated multipliers, %d coarsened weight channels, %s residual, %s weight rounding%s\n",
+    std::printf("%s: %zu bytes (float model %zu bytes), latent step %.6g, %zu encode + %zu dream calibration samples, %d saturated multipliers, %d coarsened weight channels, %s%s weight rounding%s\n",
                 qz_out.c_str(), bytes.size(), fm.size, rep.latent_scale, rep.encode_samples, rep.predict_samples,
                 rep.saturated_multipliers, rep.coarsened_channels,
-                rep.wide_residual ? "wide" : (rep.wide_residual_refused ? "narrow (the wide sum would not fit)" : "narrow"),
+                rssm ? "" : (rep.wide_residual ? "wide residual, "
+                                               : (rep.wide_residual_refused ? "narrow residual (the wide sum would not fit), "
+                                                                            : "narrow residual, ")),
                 rep.gptq ? "GPTQ" : "nearest", rep.int16_input_layers ? ", int16 input layers" : "");
     if (!qz_heldout.empty()) {
       DemoSet held;

@@ -181,7 +181,7 @@ struct Builder {
   int activation_bits = 8;
   int weight_bits = 8;
   int coarsened_channels = 0;
-  bool wide_input_layers = false;  // kFlagInt16InputLayers: enc.w0 and act.w0 int16 (JEPA)
+  bool wide_input_layers = false;  // kFlagInt16InputLayers: the input layers int16 (is_input_layer)
   bool gptq = false;         // linear(): GPTQ rounding where the layer's inputs are given
   double gptq_damp = 0.01;   // GPTQ's dampening, x the input covariance's mean diagonal
   std::uint32_t layout_flags = 0;  // kind 4's layout flags beyond the weight width
@@ -202,11 +202,13 @@ struct Builder {
   // column_ratio (the predictor's action-embedding columns, see docs/quantization.md).
   // With `inputs` (the layer's calibrated inputs) and gptq set, the weights are rounded
   // by GPTQ with bias correction (quant/gptq.hpp), else each to its nearest step.
+  // groups > 1: a block-diagonal layer whose consecutive out / groups rows see their own
+  // inputs, inputs[g] (the RSSM's BlockLinear and gates).
   void linear(const FLayer& l, TensorId rq_id, double s_in, double s_out, int split = -1, double column_ratio = 1.0,
-              const LayerInputs* inputs = nullptr) {
+              const LayerInputs* inputs = nullptr, int groups = 1) {
     const auto n_w = static_cast<std::size_t>(l.out) * static_cast<std::size_t>(l.in);
     std::vector<std::int32_t> b(static_cast<std::size_t>(l.out)), rq;
-    const bool wide = weight_bits == 16 || (wide_input_layers && (l.id == TensorId::kEncW0 || l.id == TensorId::kActW0));
+    const bool wide = weight_bits == 16 || (wide_input_layers && is_input_layer(l.id));
     const int w_max = wide ? 32767 : 127;
     const std::size_t cols = wide ? 3 : 2;
     rq.resize(static_cast<std::size_t>(l.out) * cols);
@@ -233,7 +235,12 @@ struct Builder {
       bias[static_cast<std::size_t>(o)] = l.b[o];
     }
     std::vector<long> qw(n_w);
-    if (gptq && inputs != nullptr && inputs->n > 0) {
+    for (std::size_t j = 0; j < n_w; ++j)
+      qw[j] = std::clamp<long>(std::lround(eff[j] / s_w[j / static_cast<std::size_t>(l.in)]), -w_max, w_max);
+    const int rows = l.out / std::max(groups, 1);
+    for (int g = 0; gptq && inputs != nullptr && g < groups; ++g) {
+      const LayerInputs& in_g = inputs[g];
+      if (in_g.n == 0) continue;  // never seen: nearest rounding
       // The inputs the integers multiply: x_i / column_ratio on the scaled columns,
       // (x_i - offset_i) / step_i on folded per-element ones.
       std::vector<double> div(static_cast<std::size_t>(l.in), 1.0), mean(static_cast<std::size_t>(l.in));
@@ -241,24 +248,27 @@ struct Builder {
         const auto k = static_cast<std::size_t>(i);
         if (split >= 0 && i >= split) div[k] = column_ratio;
         if (l.in_step != nullptr) div[k] = l.in_step[k];
-        mean[k] = (inputs->mean(i) - (l.in_offset != nullptr ? l.in_offset[k] : 0.0)) / div[k];
+        mean[k] = (in_g.mean(i) - (l.in_offset != nullptr ? l.in_offset[k] : 0.0)) / div[k];
       }
       std::vector<double> cov(static_cast<std::size_t>(l.in) * static_cast<std::size_t>(l.in));
       for (int i = 0; i < l.in; ++i)
         for (int j = 0; j < l.in; ++j)
           cov[static_cast<std::size_t>(i) * l.in + j] =
-              inputs->covariance(i, j) / (div[static_cast<std::size_t>(i)] * div[static_cast<std::size_t>(j)]);
-      gptq_round(eff, l.out, l.in, s_w, w_max, cov, gptq_damp, &qw);
+              in_g.covariance(i, j) / (div[static_cast<std::size_t>(i)] * div[static_cast<std::size_t>(j)]);
+      const std::size_t first = static_cast<std::size_t>(g) * rows * l.in;
+      const std::vector<double> w_g(eff.begin() + static_cast<long>(first),
+                                    eff.begin() + static_cast<long>(first + static_cast<std::size_t>(rows) * l.in));
+      const std::vector<double> s_g(s_w.begin() + g * rows, s_w.begin() + (g + 1) * rows);
+      std::vector<long> q_g;
+      gptq_round(w_g, rows, l.in, s_g, w_max, cov, gptq_damp, &q_g);
+      std::copy(q_g.begin(), q_g.end(), qw.begin() + static_cast<long>(first));
       // Bias correction: the rounding's error at the mean input moves into the bias.
-      for (int o = 0; o < l.out; ++o)
+      for (int o = g * rows; o < (g + 1) * rows; ++o)
         for (int i = 0; i < l.in; ++i) {
           const std::size_t j = static_cast<std::size_t>(o) * l.in + i;
           bias[static_cast<std::size_t>(o)] +=
               (eff[j] - static_cast<double>(qw[j]) * s_w[static_cast<std::size_t>(o)]) * mean[static_cast<std::size_t>(i)];
         }
-    } else {
-      for (std::size_t j = 0; j < n_w; ++j)
-        qw[j] = std::clamp<long>(std::lround(eff[j] / s_w[j / static_cast<std::size_t>(l.in)]), -w_max, w_max);
     }
     std::vector<std::int8_t> w(wide ? 0 : n_w);
     std::vector<std::int16_t> w16(wide ? n_w : 0);
@@ -354,11 +364,11 @@ struct Builder {
 
   void hidden(const FLayer& l, TensorId rq_id, TensorId lut_id, int eps_slot, double s_in, const HiddenStats& st,
               double rms_eps, double* s_a_out, int split = -1, double column_ratio = 1.0,
-              const LayerInputs* inputs = nullptr) {
+              const LayerInputs* inputs = nullptr, int groups = 1) {
     const bool wide = activation_bits == 16;
     const double s_h = step_of(st.h, 32767, 1.25, percentile), s_t = step_of(st.t, 32767, 1.1, percentile),
                  s_a = step_of(st.a, wide ? 32767 : 127, 1.0, percentile);
-    linear(l, rq_id, s_in, s_h, split, column_ratio, inputs);
+    linear(l, rq_id, s_in, s_h, split, column_ratio, inputs, groups);
     const double s_g = gamma(l.g, l.out, static_cast<TensorId>(static_cast<int>(l.id) + 2));
     qp[static_cast<std::size_t>(eps_slot)] = round_i32(rms_eps / (s_h * s_h));
     set_multiplier(eps_slot + 1, eps_slot + 2, s_g / (2048.0 * s_t));

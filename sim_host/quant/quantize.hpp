@@ -50,7 +50,7 @@ struct QuantizeOptions {
   // Auto: with int8 weights and an int16 latent.
   Choice wide_input_layers = Choice::kAuto;
   // How the weights become integers: each to its nearest step, or GPTQ on the
-  // calibration inputs with bias correction (quant/gptq.hpp; JEPA only). Auto: GPTQ with
+  // calibration inputs with bias correction (quant/gptq.hpp). Auto: GPTQ with
   // int8 weights (measured: docs/quantization.md), nearest with int16 ones.
   enum class Rounding { kAuto, kNearest, kGptq };
   Rounding weight_rounding = Rounding::kAuto;
@@ -75,7 +75,8 @@ bool quantize_jepa(const ModelView& float_model, const sim::DemoSet& calib, cons
                    std::string* error);
 
 // float RSSM view (kind 2) + demonstrations -> integer RSSM file bytes (kind 5,
-// quantize_rssm.cpp). Uses activation_bits, weight_bits, calib_percentile and the
+// quantize_rssm.cpp). Uses activation_bits, weight_bits, weight_rounding, gptq_damp,
+// calib_percentile and the
 // calibration dreams' length and stride; the latent is always int16 with step 1 / 32767
 // (latent_bits and latent_headroom do not apply).
 bool quantize_rssm(const ModelView& float_model, const sim::DemoSet& calib, const QuantizeOptions& opt,

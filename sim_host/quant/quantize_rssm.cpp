@@ -18,7 +18,16 @@ using namespace detail;
 struct RssmCalibration {
   Range obs, embed_in, embed, post_logits, gates, reset_cand, prior_logits;
   HiddenStats enc0, post0, in_h, in_z, in_a, block, prior0, prior1;
+  // Every Linear's inputs (GPTQ rounding), when `inputs` is set; the block-diagonal
+  // BlockLinear and gates per block.
+  bool inputs = false;
+  LayerInputs enc0_in, enc1_in, post0_in, post1_in, in_h_in, in_z_in, in_a_in, prior0_in, prior1_in, prior2_in;
+  std::vector<LayerInputs> block_in, gate_in;
 };
+
+void see_inputs(RssmCalibration* c, LayerInputs* layer, const Vec& x) {
+  if (c != nullptr && c->inputs) layer->see(x);
+}
 
 double sigmoid(double x) { return 1.0 / (1.0 + std::exp(-x)); }
 
@@ -76,13 +85,19 @@ struct FloatRssm {
   Vec encode(const float* o, RssmCalibration* c) const {
     Vec x(o, o + obs);
     if (c != nullptr) c->obs.see(x);
-    const Vec e_in = enc1.linear(dense(enc0, x, c ? &c->enc0 : nullptr));
+    see_inputs(c, c ? &c->enc0_in : nullptr, x);
+    const Vec a0 = dense(enc0, x, c ? &c->enc0 : nullptr);
+    see_inputs(c, c ? &c->enc1_in : nullptr, a0);
+    const Vec e_in = enc1.linear(a0);
     if (c != nullptr) c->embed_in.see(e_in);
     const Vec e = layer_norm(e_in, eln_g, eln_b, ln_eps);
     if (c != nullptr) c->embed.see(e);
     Vec in(static_cast<std::size_t>(deter), 0.0);
     in.insert(in.end(), e.begin(), e.end());
-    const Vec logits = post1.linear(dense(post0, in, c ? &c->post0 : nullptr));
+    see_inputs(c, c ? &c->post0_in : nullptr, in);
+    const Vec p0 = dense(post0, in, c ? &c->post0 : nullptr);
+    see_inputs(c, c ? &c->post1_in : nullptr, p0);
+    const Vec logits = post1.linear(p0);
     if (c != nullptr) c->post_logits.see(logits);
     Vec s(static_cast<std::size_t>(deter), 0.0);
     const Vec z = one_hot(logits);
@@ -94,11 +109,23 @@ struct FloatRssm {
     const Vec h(s.begin(), s.begin() + deter), z(s.begin() + deter, s.end());
     Vec ac(static_cast<std::size_t>(act));
     for (int i = 0; i < act; ++i) ac[static_cast<std::size_t>(i)] = std::clamp(static_cast<double>(a[i]), -1.0, 1.0);
+    see_inputs(c, c ? &c->in_h_in : nullptr, h);
+    see_inputs(c, c ? &c->in_z_in : nullptr, z);
+    see_inputs(c, c ? &c->in_a_in : nullptr, ac);
     Vec x = dense(in_h, h, c ? &c->in_h : nullptr);
     const Vec xz = dense(in_z, z, c ? &c->in_z : nullptr), xa = dense(in_a, ac, c ? &c->in_a : nullptr);
     x.insert(x.end(), xz.begin(), xz.end());
     x.insert(x.end(), xa.begin(), xa.end());
     const int ld = 3 * hidden + bw;
+    if (c != nullptr && c->inputs) {
+      c->block_in.resize(static_cast<std::size_t>(blocks));
+      c->gate_in.resize(static_cast<std::size_t>(blocks));
+      for (int g = 0; g < blocks; ++g) {  // block g sees [x; h_g]
+        Vec xg = x;
+        xg.insert(xg.end(), h.begin() + g * bw, h.begin() + (g + 1) * bw);
+        c->block_in[static_cast<std::size_t>(g)].see(xg);
+      }
+    }
     Vec y(static_cast<std::size_t>(deter));
     for (int g = 0; g < blocks; ++g)
       for (int j = 0; j < bw; ++j) {
@@ -110,6 +137,8 @@ struct FloatRssm {
         y[static_cast<std::size_t>(o)] = acc;
       }
     y = norm_silu(y, block.g, rms_eps, c ? &c->block : nullptr);
+    for (int g = 0; c != nullptr && c->inputs && g < blocks; ++g)  // the gates of block g see y_g
+      c->gate_in[static_cast<std::size_t>(g)].see(Vec(y.begin() + g * bw, y.begin() + (g + 1) * bw));
     Vec next(s.size());
     Vec gates(static_cast<std::size_t>(3 * deter));
     for (int g = 0; g < blocks; ++g)
@@ -132,7 +161,12 @@ struct FloatRssm {
       }
     if (c != nullptr) c->reset_cand.see(rc);
     const Vec hn(next.begin(), next.begin() + deter);
-    const Vec logits = prior2.linear(dense(prior1, dense(prior0, hn, c ? &c->prior0 : nullptr), c ? &c->prior1 : nullptr));
+    see_inputs(c, c ? &c->prior0_in : nullptr, hn);
+    const Vec q0 = dense(prior0, hn, c ? &c->prior0 : nullptr);
+    see_inputs(c, c ? &c->prior1_in : nullptr, q0);
+    const Vec q1 = dense(prior1, q0, c ? &c->prior1 : nullptr);
+    see_inputs(c, c ? &c->prior2_in : nullptr, q1);
+    const Vec logits = prior2.linear(q1);
     if (c != nullptr) c->prior_logits.see(logits);
     const Vec zn = one_hot(logits);
     std::copy(zn.begin(), zn.end(), next.begin() + deter);
@@ -184,6 +218,8 @@ bool quantize_rssm(const ModelView& fm, const sim::DemoSet& calib, const Quantiz
     return false;
   }
   RssmCalibration c;
+  using Rounding = QuantizeOptions::Rounding;
+  c.inputs = opt.weight_rounding == Rounding::kGptq || (opt.weight_rounding == Rounding::kAuto && opt.weight_bits == 8);
   QuantizeReport rep;
   const auto steps = calib.observations.size() / static_cast<std::size_t>(m.obs);
   for (std::size_t t = 0; t < steps; ++t) {
@@ -208,6 +244,10 @@ bool quantize_rssm(const ModelView& fm, const sim::DemoSet& calib, const Quantiz
   b.activation_bits = opt.activation_bits;
   b.weight_bits = opt.weight_bits;
   b.percentile = opt.calib_percentile;
+  b.gptq = c.inputs;
+  b.gptq_damp = opt.gptq_damp;
+  // The latent is always int16: auto takes the int16 input layers with int8 weights.
+  b.wide_input_layers = opt.weight_bits == 8 && opt.wide_input_layers != QuantizeOptions::Choice::kOff;
   b.qp.assign(kRqpCount, 0);
   b.qp[kRqpActivationBits] = opt.activation_bits;
   const double pc = opt.calib_percentile;
@@ -222,25 +262,26 @@ bool quantize_rssm(const ModelView& fm, const sim::DemoSet& calib, const Quantiz
   b.set_multiplier(kRqpActMultiplier, kRqpActShift, q16 / s_s);
   double s_a = 0;
   // Encoder and posterior.
-  b.hidden(m.enc0, TensorId::kQEncRq0, kNoTable, kRqpEnc0Eps, s_obs, c.enc0, m.rms_eps, &s_a);
+  b.hidden(m.enc0, TensorId::kQEncRq0, kNoTable, kRqpEnc0Eps, s_obs, c.enc0, m.rms_eps, &s_a, -1, 1.0, &c.enc0_in);
   table(b.last_lut);
   const double s_v = step_of(c.embed_in, 32767, 1.25, pc), s_e = step_of(c.embed, 32767, 1.1, pc);
-  b.linear(m.enc1, TensorId::kQEncRq1, s_a, s_v);
+  b.linear(m.enc1, TensorId::kQEncRq1, s_a, s_v, -1, 1.0, &c.enc1_in);
   b.layer_norm(m.eln_g, m.eln_b, m.embed, TensorId::kEmbedLnScale, kRqpEmbedLnEps, s_v, m.ln_eps, s_e);
   // GRU inputs: h, z and the action all in the latent step; the three SiLU outputs share a step.
   const Range x_range = merged(c.in_h.a, c.in_z.a, c.in_a.a);
   HiddenStats st_h = c.in_h, st_z = c.in_z, st_a = c.in_a;
   st_h.a = st_z.a = st_a.a = x_range;
   double s_x = 0;
-  b.hidden(m.in_h, TensorId::kQInHRq, kNoTable, kRqpInHEps, s_s, st_h, m.rms_eps, &s_x);
+  b.hidden(m.in_h, TensorId::kQInHRq, kNoTable, kRqpInHEps, s_s, st_h, m.rms_eps, &s_x, -1, 1.0, &c.in_h_in);
   const std::vector<std::int16_t> lut_h = b.last_lut;
-  b.hidden(m.in_z, TensorId::kQInZRq, kNoTable, kRqpInZEps, s_s, st_z, m.rms_eps, &s_x);
+  b.hidden(m.in_z, TensorId::kQInZRq, kNoTable, kRqpInZEps, s_s, st_z, m.rms_eps, &s_x, -1, 1.0, &c.in_z_in);
   const std::vector<std::int16_t> lut_z = b.last_lut;
-  b.hidden(m.in_a, TensorId::kQInARq, kNoTable, kRqpInAEps, s_s, st_a, m.rms_eps, &s_x);
+  b.hidden(m.in_a, TensorId::kQInARq, kNoTable, kRqpInAEps, s_s, st_a, m.rms_eps, &s_x, -1, 1.0, &c.in_a_in);
   const std::vector<std::int16_t> lut_a = b.last_lut;
   // BlockLinear on [x; h_g]: the h_g columns scaled by s_s / s_x (one accumulator step).
   double s_y = 0;
-  b.hidden(m.block, TensorId::kQBlockRq, kNoTable, kRqpBlockEps, s_x, c.block, m.rms_eps, &s_y, 3 * m.hidden, s_s / s_x);
+  b.hidden(m.block, TensorId::kQBlockRq, kNoTable, kRqpBlockEps, s_x, c.block, m.rms_eps, &s_y, 3 * m.hidden, s_s / s_x,
+           c.block_in.empty() ? nullptr : c.block_in.data(), m.blocks);
   const std::vector<std::int16_t> lut_block = b.last_lut;
   // Gates: one step for (r, c, u - 1); the "- 1" of the update gate folded into its bias.
   std::vector<float> gate_bias(m.gate.b, m.gate.b + m.gate.out);
@@ -249,19 +290,22 @@ bool quantize_rssm(const ModelView& fm, const sim::DemoSet& calib, const Quantiz
   FLayer gate = m.gate;
   gate.b = gate_bias.data();
   const double s_g = step_of(c.gates, 32767, 1.1, pc), s_rc = step_of(c.reset_cand, 32767, 1.1, pc);
-  b.linear(gate, TensorId::kQGateRq, s_y, s_g);
+  b.linear(gate, TensorId::kQGateRq, s_y, s_g, -1, 1.0, c.gate_in.empty() ? nullptr : c.gate_in.data(), m.blocks);
   // r (Q15) x g_c (s_g) -> the tanh table's input step.
   b.set_multiplier(kRqpResetMultiplier, kRqpResetShift, s_g / (32768.0 * s_rc));
   // Prior on h' (latent step).
-  b.hidden(m.prior0, TensorId::kQPriorRq0, kNoTable, kRqpPrior0Eps, s_s, c.prior0, m.rms_eps, &s_a);
+  b.hidden(m.prior0, TensorId::kQPriorRq0, kNoTable, kRqpPrior0Eps, s_s, c.prior0, m.rms_eps, &s_a, -1, 1.0,
+           &c.prior0_in);
   const std::vector<std::int16_t> lut_p0 = b.last_lut;
-  b.hidden(m.prior1, TensorId::kQPriorRq1, kNoTable, kRqpPrior1Eps, s_a, c.prior1, m.rms_eps, &s_a);
+  b.hidden(m.prior1, TensorId::kQPriorRq1, kNoTable, kRqpPrior1Eps, s_a, c.prior1, m.rms_eps, &s_a, -1, 1.0,
+           &c.prior1_in);
   const std::vector<std::int16_t> lut_p1 = b.last_lut;
-  b.linear(m.prior2, TensorId::kQPriorRq2, s_a, step_of(c.prior_logits, 32767, 1.1));
+  b.linear(m.prior2, TensorId::kQPriorRq2, s_a, step_of(c.prior_logits, 32767, 1.1), -1, 1.0, &c.prior2_in);
   // Posterior on [h = 0; embed]: the embedding's columns scaled by s_e / s_s.
-  b.hidden(m.post0, TensorId::kQPostRq0, kNoTable, kRqpPost0Eps, s_s, c.post0, m.rms_eps, &s_a, m.deter, s_e / s_s);
+  b.hidden(m.post0, TensorId::kQPostRq0, kNoTable, kRqpPost0Eps, s_s, c.post0, m.rms_eps, &s_a, m.deter, s_e / s_s,
+           &c.post0_in);
   const std::vector<std::int16_t> lut_post = b.last_lut;
-  b.linear(m.post1, TensorId::kQPostRq1, s_a, step_of(c.post_logits, 32767, 1.1));
+  b.linear(m.post1, TensorId::kQPostRq1, s_a, step_of(c.post_logits, 32767, 1.1), -1, 1.0, &c.post1_in);
   // Table rows in RssmLut order.
   for (const auto* t : {&lut_h, &lut_z, &lut_a, &lut_block, &lut_p0, &lut_p1, &lut_post}) table(*t);
   table(gate_table(sigmoid, s_g, 32768.0, 0, 32767));
@@ -275,6 +319,8 @@ bool quantize_rssm(const ModelView& fm, const sim::DemoSet& calib, const Quantiz
   }
   if (!write_quantized(ModelKind::kRssmInt8, fm, b, metadata_json, file, &rep, error)) return false;
   rep.latent_scale = s_s;
+  rep.gptq = b.gptq;
+  rep.int16_input_layers = b.wide_input_layers;
   *report = rep;
   return true;
 }

@@ -688,8 +688,6 @@ TEST_CASE("per-element input tables: named errors, and the flags belong to kind 
   for (std::uint32_t f : {kFlagElementInputs, kFlagNormQ15, kFlagWideResidual, kFlagInt16InputLayers}) {
     CHECK(write_model_raw(ModelKind::kJepa, g_view.dims, 1e-6f, 1e-5f, fill_wide, &ctx, g_wide_file, sizeof g_wide_file,
                           &n, nullptr, 0, f) == Error::kUnsupportedVersion);
-    // The RSSM's kind 5 has its weight width only.
-    CHECK(model_file_size(ModelKind::kRssmInt8, test::small_rssm_dims(), 0, f) == 0);
   }
   // A bit no kind knows.
   CHECK(model_file_size(ModelKind::kJepaInt8, g_view.dims, 0, kInt8LayoutFlags << 1) == 0);

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <initializer_list>
 
 #include "dreamchunk/crc32.hpp"
 #include "dreamchunk/execution_cycle.hpp"
@@ -201,8 +202,13 @@ TEST_CASE("int8 RSSM file: one named error per bad quantization value") {
   std::memcpy(g_file + 32 + 4 * kDimBlocks, &blocks, 4);
   reseal(g_file, n);
   CHECK(parse(n) == Error::kBadDimensions);
-  // The int16-weight flag is for the integer kinds only.
+  // The weight-width flags are for the integer kinds only; kind 5 has no other layout flag.
   CHECK(model_file_size(ModelKind::kRssm, test::small_rssm_int8_dims(), 0, kFlagInt16Weights) == 0);
+  CHECK(model_file_size(ModelKind::kRssm, test::small_rssm_int8_dims(), 0, kFlagInt16InputLayers) == 0);
+  CHECK(model_file_size(ModelKind::kRssmInt8, test::small_rssm_int8_dims(), 0, kFlagInt16InputLayers) >
+        model_file_size(ModelKind::kRssmInt8, test::small_rssm_int8_dims()));
+  for (std::uint32_t f : {kFlagElementInputs, kFlagNormQ15, kFlagWideResidual})
+    CHECK(model_file_size(ModelKind::kRssmInt8, test::small_rssm_int8_dims(), 0, f) == 0);
 }
 
 TEST_CASE("int8 RSSM: the action's a / max(|a|, 1) is an integer clamp to +-1") {
@@ -230,25 +236,30 @@ TEST_CASE("int8 RSSM: the action's a / max(|a|, 1) is an integer clamp to +-1") 
 namespace {
 
 // The golden run (tests/support/golden_cycle.hpp) of the seeded kind-5 model, with int8
-// weights or the int16 weights made from them.
-std::uint32_t golden_run(bool wide_weights) {
+// weights or, by the layout flags, the int16 weights made from them (all of them, or the
+// input layers only).
+std::uint32_t golden_run(std::uint32_t flags) {
   std::size_t n = make_model();
   ModelView v;
   REQUIRE(parse_model(ByteSpan{g_file, n}, &v) == Error::kOk);
-  if (wide_weights) {
-    test::WideFromInt8 ctx{&v, Pcg32(92)};
+  if (flags != 0) {
+    test::WideFromInt8 ctx{&v, Pcg32(92), flags};
     n = 0;
     REQUIRE(write_model_raw(ModelKind::kRssmInt8, v.dims, v.rms_eps, v.ln_eps, test::fill_wide, &ctx, g_wide_file,
-                            sizeof g_wide_file, &n, nullptr, 0, kFlagInt16Weights) == Error::kOk);
+                            sizeof g_wide_file, &n, nullptr, 0, flags) == Error::kOk);
     REQUIRE(parse_model(ByteSpan{g_wide_file, n}, &v) == Error::kOk);
-    REQUIRE(v.tensor_i16(TensorId::kBlockW) != nullptr);
+    REQUIRE((v.tensor_i16(TensorId::kBlockW) != nullptr) == ((flags & kFlagInt16Weights) != 0));
+    REQUIRE(v.tensor_i16(TensorId::kInAW) != nullptr);
+    REQUIRE(v.tensor_i16(TensorId::kEncW0) != nullptr);
   }
   static ModelView view;
   view = v;
   REQUIRE(g_model.bind(view) == Error::kOk);
   const test::GoldenCounts g = test::golden_cycle<TestCaps>(g_model, g_cycle, 2027);
-  std::printf("golden hash, int RSSM, int%d weights: 0x%08x (%d matched ticks, %d with distinct dreams)\n",
-              wide_weights ? 16 : 8, static_cast<unsigned>(g.hash), g.matched, g.distinct);
+  std::printf("golden hash, int RSSM, int%d weights%s: 0x%08x (%d matched ticks, %d with distinct dreams)\n",
+              (flags & kFlagInt16Weights) != 0 ? 16 : 8,
+              (flags & kFlagInt16InputLayers) != 0 && (flags & kFlagInt16Weights) == 0 ? " (int16 input layers)" : "",
+              static_cast<unsigned>(g.hash), g.matched, g.distinct);
   return g.hash;
 }
 
@@ -256,9 +267,13 @@ std::uint32_t golden_run(bool wide_weights) {
 
 TEST_CASE("golden: integer RSSM dreams and selections hash the same on every target") {
   std::printf("int8 linear twin on this build: %s, norms: %s\n", q::linear_variant(), q::norm_variant());
-  CHECK(golden_run(false) == 0x51615155u);
+  CHECK(golden_run(0) == 0x51615155u);
 }
 
 TEST_CASE("golden: integer RSSM with int16 weights hashes the same on every target") {
-  CHECK(golden_run(true) == 0x621661a6u);
+  CHECK(golden_run(kFlagInt16Weights) == 0x621661a6u);
+}
+
+TEST_CASE("golden: integer RSSM with int16 input layers hashes the same on every target") {
+  CHECK(golden_run(kFlagInt16InputLayers) == 0xae372ad5u);
 }

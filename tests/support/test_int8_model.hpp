@@ -123,8 +123,8 @@ inline std::size_t make_int8_seeded_model(const ModelDims& dims, std::uint64_t s
 // kind 4 or 5: w16 = 256 w8 + a seeded low byte, bias x 256, pre-shift 8, so the
 // activations stay in the seeded ranges and the low bytes and the narrowing's rounding
 // change every result.
-// With kFlagInt16InputLayers alone only enc.w0 and act.w0 (and their biases and rq rows)
-// are widened so.
+// With kFlagInt16InputLayers alone only the input layers (is_input_layer: enc.w0 and
+// act.w0, the RSSM's enc.w0 and gru.in_a.w; their biases and rq rows) are widened so.
 // With kFlagElementInputs the four input tables are seeded: offsets within +-0.25 (Q8.24),
 // steps giving the per-tensor inputs' ~8000 int16 steps per unit (2^8 more fractional bits).
 struct WideFromInt8 {
@@ -154,9 +154,10 @@ inline void fill_wide(void* ctx, const TensorSpec& spec, void* dst) {
   for (int i = 0; i < v.tensor_count; ++i)
     if (v.specs[i].id == spec.id) bytes = v.bytes[i];
   const char* name = tensor_name(spec.id);
-  // kFlagInt16InputLayers widens enc.w0 and act.w0 only (their rq rows have 3 columns).
+  // kFlagInt16InputLayers widens the input layers only (is_input_layer; their rq rows have 3 columns).
   const bool all = (c->flags & kFlagInt16Weights) != 0, inputs = (c->flags & kFlagInt16InputLayers) != 0;
-  const bool widened_bias = all || (inputs && (spec.id == TensorId::kEncB0 || spec.id == TensorId::kActB0));
+  const bool widened_bias =
+      all || (inputs && is_input_layer(static_cast<TensorId>(static_cast<int>(spec.id) - 1)));
   if (!all && !inputs) {
     std::memcpy(dst, bytes, count * dtype_size(spec.dtype));
   } else if (std::strstr(name, ".rq") != nullptr && spec.cols == 3 && src->cols == 2) {

@@ -31,10 +31,11 @@ constexpr int kMaxTensors = 48;
 // Bit 3 (kind 4 only): the norms keep the normalised value in Q15 and multiply it by
 // gamma in 64 bits (else Q11 in 32 bits). Bit 4 (kind 4 only): the predictor's output
 // keeps its own int16 step and the residual pred(.) + z is summed in int32 at a 4x finer
-// step into the LayerNorm (q::add_residual_wide; latent <= 256). Bit 5 (kind 4 only):
-// the two input layers, enc.w0 and act.w0, have int16 weights (requantization rows of
-// 3) while the others stay int8 (few columns, so their int8 rounding cannot average
-// out; 0.5 % of the weights). Any other bit is refused.
+// step into the LayerNorm (q::add_residual_wide; latent <= 256). Bit 5 (kinds 4 and 5):
+// the input layers, those fed by the observation or the action (is_input_layer: enc.w0
+// and act.w0, the RSSM's enc.w0 and gru.in_a.w), have int16 weights (requantization
+// rows of 3) while the others stay int8 (few columns, so their int8 rounding cannot
+// average out; 1.4 % of the SO-101 LeWM's weights). Any other bit is refused.
 constexpr std::uint32_t kFlagMetadata = 1u;
 constexpr std::uint32_t kFlagInt16Weights = 2u;
 constexpr std::uint32_t kFlagElementInputs = 4u;
@@ -121,6 +122,11 @@ enum class TensorId : std::uint16_t {
   kQPostRq0, kQPostRq1,
   kTensorIdEnd
 };
+
+// The Linear layers kFlagInt16InputLayers widens.
+constexpr bool is_input_layer(TensorId weight) {
+  return weight == TensorId::kEncW0 || weight == TensorId::kActW0 || weight == TensorId::kInAW;
+}
 
 const char* tensor_name(TensorId id);
 

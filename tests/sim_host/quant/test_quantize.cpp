@@ -68,16 +68,18 @@ void check_model(const char* wm, int latent_bits = 8, int activation_bits = 8, d
   // Auto: Q15 norms with 16-bit activations or latent, the wide residual with a 16-bit latent.
   const bool q15 = element_inputs && (activation_bits == 16 || latent_bits == 16);
   const std::uint32_t jepa_flags = (element_inputs ? kFlagElementInputs : 0u) | (q15 ? kFlagNormQ15 : 0u) |
-                                   (rep.wide_residual ? kFlagWideResidual : 0u) |
-                                   (int16_input_layers && weight_bits == 8 ? kFlagInt16InputLayers : 0u);
-  // kFlagInt16InputLayers: enc.w0 and act.w0 int16, every other weight int8.
-  if (!rssm && int16_input_layers && weight_bits == 8) {
+                                   (rep.wide_residual ? kFlagWideResidual : 0u);
+  const bool input_layers = int16_input_layers && weight_bits == 8;
+  // kFlagInt16InputLayers: the input layers int16 (enc.w0 and act.w0; the RSSM's enc.w0
+  // and gru.in_a.w), every other weight int8.
+  if (input_layers) {
     CHECK(qv.tensor_i16(TensorId::kEncW0) != nullptr);
-    CHECK(qv.tensor_i16(TensorId::kActW0) != nullptr);
+    CHECK(qv.tensor_i16(rssm ? TensorId::kInAW : TensorId::kActW0) != nullptr);
     CHECK(qv.tensor_i8(TensorId::kEncW1) != nullptr);
-    CHECK(qv.tensor_i8(TensorId::kPredW0) != nullptr);
+    CHECK(qv.tensor_i8(rssm ? TensorId::kBlockW : TensorId::kPredW0) != nullptr);
   }
-  CHECK((qv.flags & kInt8LayoutFlags) == ((weight_bits == 16 ? kFlagInt16Weights : 0u) | (rssm ? 0u : jepa_flags)));
+  CHECK((qv.flags & kInt8LayoutFlags) == ((weight_bits == 16 ? kFlagInt16Weights : 0u) |
+                                          (input_layers ? kFlagInt16InputLayers : 0u) | (rssm ? 0u : jepa_flags)));
   // The wide residual fits the LeWM (and is taken); EB-JEPA's small predictor output does not.
   CHECK(rep.wide_residual == (element_inputs && latent_bits == 16 && std::string(wm) == "lewm"));
   std::printf("%s int8 (latent %d, activations %d, weights %d bits%s, %s rounding, %s inputs, Q%d norms) vs float, N = 10, %zu held-out ticks: same choice %.1f %% (float on the latent grid %.1f %%; clear-margin ticks %.1f %%); "
@@ -115,6 +117,11 @@ TEST_CASE("quantize: LeWM, 16 / 16 / 16 bits, per-tensor inputs and Q11 norms") 
 // All-int8 RSSM: a one-hot category flips wherever a logit margin is below the int8
 // error, hence the large latent errors (docs/quantization.md).
 TEST_CASE("quantize: RSSM, all int8") { check_model("rssm", 16, 8, 0.4, 8, 0.5); }
+// int8 weights with int16 activations, GPTQ-rounded, the input layers int16 (the RSSM's
+// defaults with --weight-bits 8).
+TEST_CASE("quantize: RSSM, int16 activations, int8 weights, int16 input layers, GPTQ") {
+  check_model("rssm", 16, 16, 0.85, 8, 0.1, true, true, true);
+}
 #endif
 
 TEST_CASE("quantize: refuses a model of the other family") {
