@@ -449,6 +449,8 @@ int main(int argc, char** argv) {
                                                : (rep.wide_residual_refused ? "narrow residual (the wide sum would not fit), "
                                                                             : "narrow residual, ")),
                 rep.gptq ? "GPTQ" : "nearest", rep.int16_input_layers ? ", int16 input layers" : "");
+    if (rep.gptq_refused > 0)
+      std::printf("GPTQ: %d layer block(s) kept nearest rounding (covariance not positive definite)\n", rep.gptq_refused);
     if (!qz_heldout.empty()) {
       DemoSet held;
       if (!read_demos(qz_heldout, &held, &error)) fail(qz_heldout + ": " + error);

@@ -34,7 +34,7 @@ double LayerInputs::covariance(int i, int j) const {
          mean(i) * mean(j);
 }
 
-void gptq_round(const std::vector<double>& w, int out, int in, const std::vector<double>& step, int qmax,
+bool gptq_round(const std::vector<double>& w, int out, int in, const std::vector<double>& step, int qmax,
                 const std::vector<double>& cov, double damp, std::vector<long>* q) {
   using Eigen::MatrixXd;
   q->assign(static_cast<std::size_t>(out) * static_cast<std::size_t>(in), 0);
@@ -53,8 +53,21 @@ void gptq_round(const std::vector<double>& w, int out, int in, const std::vector
   h.diagonal().array() += damp * mean_diag;
   // U upper triangular with H^-1 = U^T U: row k of U, divided by U(k, k), is how the
   // error of column k moves onto the columns after it.
-  const MatrixXd h_inv = h.llt().solve(MatrixXd::Identity(in, in));
-  const MatrixXd u = h_inv.llt().matrixU();
+  // A covariance the dampening cannot make positive definite (it cannot be, for finite
+  // inputs; a guard, not a path): nearest rounding, which q already holds.
+  for (int o = 0; o < out; ++o)
+    for (int i = 0; i < in; ++i) {
+      const auto j = static_cast<std::size_t>(o) * static_cast<std::size_t>(in) + static_cast<std::size_t>(i);
+      (*q)[j] = std::clamp<long>(std::lround(w[j] / step[static_cast<std::size_t>(o)]), -qmax, qmax);
+    }
+  const Eigen::LLT<MatrixXd> h_llt(h);
+  if (h_llt.info() != Eigen::Success) return false;
+  const MatrixXd h_inv = h_llt.solve(MatrixXd::Identity(in, in));
+  const Eigen::LLT<MatrixXd> inv_llt(h_inv);
+  if (inv_llt.info() != Eigen::Success) return false;
+  const MatrixXd u = inv_llt.matrixU();
+  for (int a = 0; a < in; ++a)
+    if (!(u(a, a) > 0.0) || !std::isfinite(u(a, a))) return false;
   MatrixXd wp(out, in);
   for (int o = 0; o < out; ++o)
     for (int a = 0; a < in; ++a)
@@ -68,6 +81,7 @@ void gptq_round(const std::vector<double>& w, int out, int in, const std::vector
       for (int b = a + 1; b < in; ++b) wp(o, b) -= err * u(a, b);
     }
   }
+  return true;
 }
 
 }  // namespace detail

@@ -34,8 +34,9 @@ struct LayerInputs {
 // The integers q[o * in + i] in [-qmax, qmax] for the weights w (out x in, row-major) at
 // the per-row steps step[o], given the inputs' centred covariance cov (in x in,
 // row-major); damp x the covariance's mean diagonal is added to its diagonal (GPTQ's
-// dampening, which keeps the inverse well conditioned).
-void gptq_round(const std::vector<double>& w, int out, int in, const std::vector<double>& step, int qmax,
+// dampening, which keeps the inverse well conditioned). False (q then holds nearest
+// rounding) where the dampened covariance is not positive definite.
+bool gptq_round(const std::vector<double>& w, int out, int in, const std::vector<double>& step, int qmax,
                 const std::vector<double>& cov, double damp, std::vector<long>* q);
 
 }  // namespace detail

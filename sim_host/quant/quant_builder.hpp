@@ -184,6 +184,7 @@ struct Builder {
   bool wide_input_layers = false;  // kFlagInt16InputLayers: the input layers int16 (is_input_layer)
   bool gptq = false;         // linear(): GPTQ rounding where the layer's inputs are given
   double gptq_damp = 0.01;   // GPTQ's dampening, x the input covariance's mean diagonal
+  int gptq_refused = 0;      // layer blocks whose covariance GPTQ could not use (nearest rounding)
   std::uint32_t layout_flags = 0;  // kind 4's layout flags beyond the weight width
   double percentile = 100.0;
   std::vector<std::int16_t> last_lut;  // the SiLU table hidden() made last (kind 5 packs them)
@@ -260,7 +261,7 @@ struct Builder {
                                     eff.begin() + static_cast<long>(first + static_cast<std::size_t>(rows) * l.in));
       const std::vector<double> s_g(s_w.begin() + g * rows, s_w.begin() + (g + 1) * rows);
       std::vector<long> q_g;
-      gptq_round(w_g, rows, l.in, s_g, w_max, cov, gptq_damp, &q_g);
+      if (!gptq_round(w_g, rows, l.in, s_g, w_max, cov, gptq_damp, &q_g)) ++gptq_refused;  // nearest, then
       std::copy(q_g.begin(), q_g.end(), qw.begin() + static_cast<long>(first));
       // Bias correction: the rounding's error at the mean input moves into the bias.
       for (int o = g * rows; o < (g + 1) * rows; ++o)
@@ -422,6 +423,7 @@ inline bool write_quantized(ModelKind kind, const ModelView& fm, Builder& b, con
   file->resize(written);
   rep->saturated_multipliers = b.saturated;
   rep->coarsened_channels = b.coarsened_channels;
+  rep->gptq_refused = b.gptq_refused;
   return true;
 }
 

@@ -66,6 +66,7 @@ struct QuantizeReport {
   bool wide_residual = false;     // kFlagWideResidual set (asked for, and the sum fits)
   bool wide_residual_refused = false;  // asked for (or auto), but the sum would not fit
   bool gptq = false;                  // the weights were GPTQ-rounded
+  int gptq_refused = 0;               // of them, layer blocks left at nearest rounding (see gptq_round)
   bool int16_input_layers = false;    // kFlagInt16InputLayers set
 };
 

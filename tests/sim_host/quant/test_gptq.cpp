@@ -59,7 +59,12 @@ TEST_CASE("gptq: uncorrelated inputs round every weight to its nearest step") {
   std::vector<double> cov(static_cast<std::size_t>(l.in * l.in), 0.0);
   for (int i = 0; i < l.in; ++i) cov[static_cast<std::size_t>(i * l.in + i)] = 0.5 + 0.1 * i;
   std::vector<long> q;
-  gptq_round(l.w, l.out, l.in, l.step, 127, cov, 0.01, &q);
+  CHECK(gptq_round(l.w, l.out, l.in, l.step, 127, cov, 0.01, &q));
+  CHECK(q == l.nearest(127));
+  // A covariance no dampening makes positive definite (a negative diagonal; inputs never
+  // give one): false, and nearest rounding.
+  for (int i = 0; i < l.in; ++i) cov[static_cast<std::size_t>(i * l.in + i)] = -1.0;
+  CHECK_FALSE(gptq_round(l.w, l.out, l.in, l.step, 127, cov, 0.01, &q));
   CHECK(q == l.nearest(127));
 }
 
@@ -87,7 +92,7 @@ TEST_CASE("gptq: correlated inputs, lower output error than nearest rounding, in
       for (int j = 0; j < l.in; ++j) cov[static_cast<std::size_t>(i * l.in + j)] = m.covariance(i, j);
     CHECK(m.covariance(2, 7) == m.covariance(7, 2));
     std::vector<long> q;
-    gptq_round(l.w, l.out, l.in, l.step, qmax, cov, 0.01, &q);
+    REQUIRE(gptq_round(l.w, l.out, l.in, l.step, qmax, cov, 0.01, &q));
     for (long v : q) CHECK((v >= -qmax && v <= qmax));
     // Centred samples: the error GPTQ minimises (the mean's part goes into the bias).
     std::vector<std::vector<double>> centred = xs;

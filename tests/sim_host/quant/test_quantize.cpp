@@ -56,6 +56,8 @@ void check_model(const char* wm, int latent_bits = 8, int activation_bits = 8, d
   REQUIRE(quantize(fm.view, calib, opt, "{}", &b, &rep, &error));
   CHECK(a == b);  // deterministic
   CHECK(rep.saturated_multipliers == 0);
+  CHECK(rep.gptq_refused == 0);
+  CHECK(rep.gptq == gptq);
   // int8 weights: under a third of the float file; int16 weights: under two thirds.
   CHECK(a.size() * 3 < fm.size * (weight_bits == 16 ? 2 : 1));
   ModelView qv;
