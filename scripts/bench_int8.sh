@@ -21,7 +21,7 @@ echo
 echo "=== 2. instructions per int8 SO-101 tick on $(uname -m) (valgrind --tool=callgrind)"
 # valgrind does not emulate AVX-512: the CPU it reports has AVX2 at most, so these counts
 # are of the AVX2 twins whatever the host runs natively.
-for mode in --tick-callgrind --tick-callgrind-shipped --tick-callgrind-wide; do
+for mode in --tick-callgrind-float --tick-callgrind --tick-callgrind-shipped --tick-callgrind-wide; do
   out=$(mktemp)
   valgrind --tool=callgrind --callgrind-out-file="$out" --toggle-collect=int8_control_tick "$bin" $mode 2>&1 |
     grep -E "MACs|refs" | tee "$out.log"

@@ -8,7 +8,8 @@
 // at N = 1, 5, 10, 20, 30 in one run (all-int8, the shipped variant: int16 latent and
 // activations, int8 weights but the int16 input layers, GPTQ-rounded, and the
 // 16/16/16-bit one), plus the MAC rate of each predict row against this core's measured
-// MAC peak (peak_* rows). `--tick-callgrind` (`--tick-callgrind-shipped`, `--tick-callgrind-wide`: 16/16/16 bits) instead
+// MAC peak (peak_* rows). `--tick-callgrind` (`--tick-callgrind-shipped`, `--tick-callgrind-wide`: 16/16/16 bits,
+// `--tick-callgrind-float`: the float core) instead
 // runs 300 SO-101 ticks (N = 10, chunk 30, d = 1) through the int8 execution cycle, with
 // the tick in `int8_control_tick` for valgrind --toggle-collect (scripts/bench_int8.sh).
 #include <benchmark/benchmark.h>
@@ -250,11 +251,16 @@ using TickModel = dc::JepaInt8Model<TickCaps>;
 using TickCycle = dc::ExecutionCycle<TickCaps, TickModel>;
 using WideTickModel = dc::JepaInt16LatentModel<TickCaps>;
 using WideTickCycle = dc::ExecutionCycle<TickCaps, WideTickModel>;
+using FloatTickModel = dc::JepaModel<TickCaps>;
+using FloatTickCycle = dc::ExecutionCycle<TickCaps, FloatTickModel>;
 TickModel g_tick_model;
 TickCycle g_tick_cycle;
 WideTickModel g_wide_tick_model;
 WideTickCycle g_wide_tick_cycle;
-bool g_wide = false;
+FloatTickModel g_float_tick_model;
+FloatTickCycle g_float_tick_cycle;
+enum class TickKind { kInt8, kWide, kFloat };
+TickKind g_kind = TickKind::kInt8;
 float g_chunks[10 * 30 * 6];
 
 template <class Cycle>
@@ -265,26 +271,32 @@ void tick(Cycle& cycle, const float* obs) {
 }
 
 extern "C" __attribute__((noinline)) void int8_control_tick(const float* obs) {
-  if (g_wide)
+  if (g_kind == TickKind::kWide)
     tick(g_wide_tick_cycle, obs);
+  else if (g_kind == TickKind::kFloat)
+    tick(g_float_tick_cycle, obs);
   else
     tick(g_tick_cycle, obs);
 }
 
-// view: the all-int8 file (int8 latent) or one of the int16-latent ones.
-int tick_callgrind(const dc::ModelView& view, bool wide, const char* what) {
+// view: the all-int8 file (int8 latent), one of the int16-latent ones or the float file
+// (the float core's tick, the same cycle, for the instruction ratio).
+int tick_callgrind(const dc::ModelView& view, TickKind kind, const char* what) {
   Setup& s = setup();
   dc::CycleConfig c;
   c.candidates = 10;
   c.chunk_length = 30;
   c.execution_horizon = 30;
   c.inference_delay = 1;
-  g_wide = wide;
-  if (wide ? (g_wide_tick_model.bind(view) != dc::Error::kOk ||
-              g_wide_tick_cycle.configure(c, &g_wide_tick_model) != dc::Error::kOk)
-           : (g_tick_model.bind(view) != dc::Error::kOk ||
-              g_tick_cycle.configure(c, &g_tick_model) != dc::Error::kOk))
-    return 1;
+  g_kind = kind;
+  const bool bound =
+      kind == TickKind::kWide
+          ? g_wide_tick_model.bind(view) == dc::Error::kOk && g_wide_tick_cycle.configure(c, &g_wide_tick_model) == dc::Error::kOk
+      : kind == TickKind::kFloat
+          ? g_float_tick_model.bind(view) == dc::Error::kOk &&
+                g_float_tick_cycle.configure(c, &g_float_tick_model) == dc::Error::kOk
+          : g_tick_model.bind(view) == dc::Error::kOk && g_tick_cycle.configure(c, &g_tick_model) == dc::Error::kOk;
+  if (!bound) return 1;
   std::memcpy(g_chunks, s.fpool.actions, sizeof g_chunks);
   for (int t = 0; t < 300; ++t) int8_control_tick(s.obs.data() + static_cast<std::size_t>(t) * 13);
   long encode = 0, predict = 0;
@@ -300,11 +312,14 @@ int tick_callgrind(const dc::ModelView& view, bool wide, const char* what) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  if (argc > 1 && std::strcmp(argv[1], "--tick-callgrind") == 0) return tick_callgrind(setup().int8_view, false, "int8");
+  if (argc > 1 && std::strcmp(argv[1], "--tick-callgrind") == 0)
+    return tick_callgrind(setup().int8_view, TickKind::kInt8, "int8");
   if (argc > 1 && std::strcmp(argv[1], "--tick-callgrind-shipped") == 0)
-    return tick_callgrind(setup().shipped_view, true, "shipped 16/16/8-bit");
+    return tick_callgrind(setup().shipped_view, TickKind::kWide, "shipped 16/16/8-bit");
   if (argc > 1 && std::strcmp(argv[1], "--tick-callgrind-wide") == 0)
-    return tick_callgrind(setup().wide_view, true, "16/16/16-bit");
+    return tick_callgrind(setup().wide_view, TickKind::kWide, "16/16/16-bit");
+  if (argc > 1 && std::strcmp(argv[1], "--tick-callgrind-float") == 0)
+    return tick_callgrind(setup().float_file.view, TickKind::kFloat, "float core");
   benchmark::Initialize(&argc, argv);
   benchmark::RunSpecifiedBenchmarks();
   return 0;
