@@ -466,51 +466,89 @@ __attribute__((target("avx2"))) inline void requantize_row_avx2(const std::int32
                                                                 const std::int32_t* rq, int out, std::int16_t* y,
                                                                 std::int32_t lo, std::int32_t hi);
 
+// Outputs o .. o + 3 of R (1 or 2) input rows: each widened weight vector serves the R
+// rows (R = 2: 8 accumulators, 4 weight and 2 activation vectors, 14 of the 16 registers).
+template <int R>
+__attribute__((target("avx2"))) inline void tile4_avx2(const std::int8_t* w0, int in, int tail,
+                                                      const std::int16_t* const* x, std::int32_t* const* sums, int o) {
+  // Named accumulators: with an array GCC 12 rotates them through a register copy each
+  // (eight VMOVDQA per iteration).
+  __m256i a00 = _mm256_setzero_si256(), a01 = a00, a02 = a00, a03 = a00;
+  __m256i a10 = a00, a11 = a00, a12 = a00, a13 = a00;
+  for (int i = 0; i < tail; i += 16) {
+    const std::int8_t* w = w0 + i;  // rows in apart
+    const __m256i v0 = _mm256_cvtepi8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(w)));
+    const __m256i v1 = _mm256_cvtepi8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(w + in)));
+    const __m256i v2 = _mm256_cvtepi8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(w + 2 * in)));
+    const __m256i v3 = _mm256_cvtepi8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(w + 3 * in)));
+    const __m256i x0 = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(x[0] + i));
+    a00 = _mm256_add_epi32(a00, _mm256_madd_epi16(v0, x0));
+    a01 = _mm256_add_epi32(a01, _mm256_madd_epi16(v1, x0));
+    a02 = _mm256_add_epi32(a02, _mm256_madd_epi16(v2, x0));
+    a03 = _mm256_add_epi32(a03, _mm256_madd_epi16(v3, x0));
+    if (R == 2) {
+      const __m256i x1 = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(x[R - 1] + i));
+      a10 = _mm256_add_epi32(a10, _mm256_madd_epi16(v0, x1));
+      a11 = _mm256_add_epi32(a11, _mm256_madd_epi16(v1, x1));
+      a12 = _mm256_add_epi32(a12, _mm256_madd_epi16(v2, x1));
+      a13 = _mm256_add_epi32(a13, _mm256_madd_epi16(v3, x1));
+    }
+  }
+  const __m256i a[2][4] = {{a00, a01, a02, a03}, {a10, a11, a12, a13}};
+  for (int r = 0; r < R; ++r) {
+    // Horizontal sums of the four accumulators at once.
+    const __m256i h01 = _mm256_hadd_epi32(a[r][0], a[r][1]), h23 = _mm256_hadd_epi32(a[r][2], a[r][3]);
+    const __m256i h = _mm256_hadd_epi32(h01, h23);
+    const __m128i sum = _mm_add_epi32(_mm256_castsi256_si128(h), _mm256_extracti128_si256(h, 1));
+    alignas(16) std::int32_t acc[4];
+    _mm_store_si128(reinterpret_cast<__m128i*>(acc), sum);
+    for (int k = 0; k < 4; ++k) {
+      const std::int8_t* w = w0 + static_cast<long>(k) * in;
+      std::int32_t t = acc[k];
+      for (int i = tail; i < in; ++i) t += w[i] * x[r][i];
+      sums[r][o + k] = t;
+    }
+  }
+}
+
+// R input rows through every output, then their requantization.
+template <int R>
+__attribute__((target("avx2"))) inline void rows_avx2(const std::int8_t* W, const std::int32_t* bias,
+                                                     const std::int32_t* requant, int out, int in,
+                                                     const std::int16_t* const* x, std::int16_t* const* y,
+                                                     std::int32_t* const* sums, std::int32_t lo, std::int32_t hi) {
+  const int tail = in / 16 * 16;
+  int o = 0;
+  for (; o + 3 < out; o += 4) tile4_avx2<R>(W + static_cast<long>(o) * in, in, tail, x, sums, o);
+  for (; o < out; ++o) {
+    const std::int8_t* w = W + static_cast<long>(o) * in;
+    for (int r = 0; r < R; ++r) {
+      std::int32_t a = 0;
+      for (int i = 0; i < in; ++i) a += w[i] * x[r][i];
+      sums[r][o] = a;
+    }
+  }
+  for (int r = 0; r < R; ++r) requantize_row_avx2(sums[r], bias, requant, out, y[r], lo, hi);
+}
+
+// Candidates two at a time (each weight load and widening serves both), an odd last one
+// alone.
 __attribute__((target("avx2"))) void linear_avx2(const std::int8_t* W, const std::int32_t* bias,
                                                  const std::int32_t* requant, int out, int in, const std::int16_t* X,
                                                  int ldx, int n, std::int16_t* Y, int ldy, std::int32_t lo,
                                                  std::int32_t hi) {
-  const int tail = in / 16 * 16;
-  alignas(32) std::int32_t sums[1024];  // the loader's widest layer; requantized 8 at a time
-  for (int r = 0; r < n; ++r) {
-    const std::int16_t* x = X + static_cast<long>(r) * ldx;
-    std::int16_t* y = Y + static_cast<long>(r) * ldy;
-    int o = 0;
-    for (; o + 3 < out; o += 4) {
-      const std::int8_t* w0 = W + static_cast<long>(o) * in;
-      __m256i a0 = _mm256_setzero_si256(), a1 = a0, a2 = a0, a3 = a0;
-      for (int i = 0; i < tail; i += 16) {
-        const __m256i xv = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(x + i));
-        const std::int8_t* w = w0 + i;  // rows in apart
-        const __m256i v0 = _mm256_cvtepi8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(w)));
-        const __m256i v1 = _mm256_cvtepi8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(w + in)));
-        const __m256i v2 = _mm256_cvtepi8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(w + 2 * in)));
-        const __m256i v3 = _mm256_cvtepi8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(w + 3 * in)));
-        a0 = _mm256_add_epi32(a0, _mm256_madd_epi16(v0, xv));
-        a1 = _mm256_add_epi32(a1, _mm256_madd_epi16(v1, xv));
-        a2 = _mm256_add_epi32(a2, _mm256_madd_epi16(v2, xv));
-        a3 = _mm256_add_epi32(a3, _mm256_madd_epi16(v3, xv));
-      }
-      // Horizontal sums of the four accumulators at once.
-      const __m256i h01 = _mm256_hadd_epi32(a0, a1), h23 = _mm256_hadd_epi32(a2, a3);
-      const __m256i h = _mm256_hadd_epi32(h01, h23);
-      const __m128i sum = _mm_add_epi32(_mm256_castsi256_si128(h), _mm256_extracti128_si256(h, 1));
-      alignas(16) std::int32_t acc[4];
-      _mm_store_si128(reinterpret_cast<__m128i*>(acc), sum);
-      for (int k = 0; k < 4; ++k) {
-        const std::int8_t* w = w0 + static_cast<long>(k) * in;
-        std::int32_t a = acc[k];
-        for (int i = tail; i < in; ++i) a += w[i] * x[i];
-        sums[o + k] = a;
-      }
-    }
-    for (; o < out; ++o) {
-      const std::int8_t* w = W + static_cast<long>(o) * in;
-      std::int32_t a = 0;
-      for (int i = 0; i < in; ++i) a += w[i] * x[i];
-      sums[o] = a;
-    }
-    requantize_row_avx2(sums, bias, requant, out, y, lo, hi);
+  alignas(32) std::int32_t sums0[1024], sums1[1024];  // the loader's widest layer; requantized 8 at a time
+  std::int32_t* const sums[2] = {sums0, sums1};
+  int r = 0;
+  for (; r + 1 < n; r += 2) {
+    const std::int16_t* const x[2] = {X + static_cast<long>(r) * ldx, X + static_cast<long>(r + 1) * ldx};
+    std::int16_t* const y[2] = {Y + static_cast<long>(r) * ldy, Y + static_cast<long>(r + 1) * ldy};
+    rows_avx2<2>(W, bias, requant, out, in, x, y, sums, lo, hi);
+  }
+  if (r < n) {
+    const std::int16_t* const x[1] = {X + static_cast<long>(r) * ldx};
+    std::int16_t* const y[1] = {Y + static_cast<long>(r) * ldy};
+    rows_avx2<1>(W, bias, requant, out, in, x, y, sums, lo, hi);
   }
 }
 
