@@ -316,6 +316,55 @@ using x86::hsum_wide_avx2;
 // the in / 2 whole words, an odd last column added in scalar), and eight outputs' pair
 // sums are reduced together (high and low 16 bits as in linear_w16_avx2, one HADD tree).
 // The row-at-a-time loop below would spend its time in per-output horizontal sums.
+// requantize() of eight int32 lanes, per-lane multiplier m and shift sh, clamped to
+// [lo, hi]: a saturating left shift by max(shift, 0), the rounding doubling high
+// multiply as floor((x M + 2^30) / 2^31) (equal to the reference's for M >= 2^30), then
+// the rounding right shift by max(-shift, 0).
+__attribute__((target("avx2"))) inline __m256i requantize8_avx2(__m256i x, __m256i m, __m256i sh, __m256i lov,
+                                                               __m256i hiv) {
+  const __m256i zero = _mm256_setzero_si256(), one = _mm256_set1_epi32(1);
+  const __m256i nudge = _mm256_set1_epi64x(std::int64_t{1} << 30);
+  const __m256i left = _mm256_max_epi32(sh, zero);
+  const __m256i right = _mm256_max_epi32(_mm256_sub_epi32(zero, sh), zero);
+  const __m256i limit = _mm256_srlv_epi32(_mm256_set1_epi32(INT32_MAX), left);
+  const __m256i over = _mm256_cmpgt_epi32(x, limit);
+  const __m256i under = _mm256_cmpgt_epi32(_mm256_sub_epi32(_mm256_sub_epi32(zero, limit), one), x);
+  __m256i v = _mm256_sllv_epi32(x, left);
+  v = _mm256_blendv_epi8(v, _mm256_set1_epi32(INT32_MAX), over);
+  v = _mm256_blendv_epi8(v, _mm256_set1_epi32(INT32_MIN), under);
+  const __m256i even = _mm256_srli_epi64(_mm256_add_epi64(_mm256_mul_epi32(v, m), nudge), 31);
+  const __m256i odd = _mm256_slli_epi64(
+      _mm256_add_epi64(_mm256_mul_epi32(_mm256_srli_epi64(v, 32), _mm256_srli_epi64(m, 32)), nudge), 1);
+  const __m256i h = _mm256_blend_epi32(even, odd, 0xAA);
+  const __m256i mask = _mm256_sub_epi32(_mm256_sllv_epi32(one, right), one);
+  const __m256i remainder = _mm256_and_si256(h, mask);
+  const __m256i threshold = _mm256_sub_epi32(_mm256_srli_epi32(mask, 1), _mm256_cmpgt_epi32(zero, h));
+  const __m256i r = _mm256_sub_epi32(_mm256_srav_epi32(h, right), _mm256_cmpgt_epi32(remainder, threshold));
+  return _mm256_min_epi32(_mm256_max_epi32(r, lov), hiv);
+}
+
+// rounding_narrow_i64() of four int64 lanes by per-lane exponents e (0 .. 62, int64
+// lanes): (t >> e) rounded half away from zero, saturated to int32, in the low 32 bits of
+// each lane. AVX2 has no arithmetic 64-bit shift: the sign is filled in by hand.
+__attribute__((target("avx2"))) inline __m256i narrow4_avx2(__m256i t, __m256i e) {
+  const __m256i zero = _mm256_setzero_si256(), ones = _mm256_set1_epi64x(-1);
+  const __m256i negative = _mm256_cmpgt_epi64(zero, t);
+  const __m256i mask = _mm256_sub_epi64(_mm256_sllv_epi64(_mm256_set1_epi64x(1), e), _mm256_set1_epi64x(1));
+  const __m256i remainder = _mm256_and_si256(t, mask);
+  const __m256i threshold = _mm256_sub_epi64(_mm256_srli_epi64(mask, 1), negative);
+  const __m256i fill = _mm256_and_si256(negative, _mm256_sllv_epi64(ones, _mm256_sub_epi64(_mm256_set1_epi64x(64), e)));
+  __m256i q = _mm256_or_si256(_mm256_srlv_epi64(t, e), fill);
+  q = _mm256_sub_epi64(q, _mm256_cmpgt_epi64(remainder, threshold));
+  const __m256i max32 = _mm256_set1_epi64x(INT32_MAX), min32 = _mm256_set1_epi64x(INT32_MIN);
+  q = _mm256_blendv_epi8(q, max32, _mm256_cmpgt_epi64(q, max32));
+  return _mm256_blendv_epi8(q, min32, _mm256_cmpgt_epi64(min32, q));
+}
+
+// Lanes 4 half .. 4 half + 3 of v, sign-extended to int64.
+__attribute__((target("avx2"))) inline __m256i widen_half(__m256i v, int half) {
+  return _mm256_cvtepi32_epi64(half == 0 ? _mm256_castsi256_si128(v) : _mm256_extracti128_si256(v, 1));
+}
+
 constexpr int kNarrowIn = 16;
 __attribute__((target("avx2"))) inline __m256i narrow_row(const std::int16_t* w, __m256i mask, __m256i xv) {
   return _mm256_madd_epi16(_mm256_maskload_epi32(reinterpret_cast<const int*>(w), mask), xv);
@@ -336,6 +385,9 @@ __attribute__((target("avx2"))) void linear_w16_narrow_avx2(const std::int16_t* 
   for (int k = 0; k < 8; ++k) mask_words[k] = k < words ? -1 : 0;
   const __m256i mask = _mm256_load_si256(reinterpret_cast<const __m256i*>(mask_words));
   const __m256i low16 = _mm256_set1_epi32(0xFFFF);
+  const __m256i step = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+  const __m256i rq_index = _mm256_mullo_epi32(step, _mm256_set1_epi32(3));
+  const __m256i lov = _mm256_set1_epi32(lo), hiv = _mm256_set1_epi32(hi);
   for (int r = 0; r < n; ++r) {
     const std::int16_t* x = X + static_cast<long>(r) * ldx;
     std::int16_t* y = Y + static_cast<long>(r) * ldy;
@@ -345,17 +397,44 @@ __attribute__((target("avx2"))) void linear_w16_narrow_avx2(const std::int16_t* 
       y[o] = requantize_wide(bias[o] + sum, requant + 3 * o, lo, hi);
     };
     int o = 0;
-    for (; o + 7 < out; o += 8) {
+    for (; in >= 2 && o + 7 < out; o += 8) {
       __m256i h[8], l[8];
       for (int k = 0; k < 8; ++k) {
         const __m256i p = narrow_row(W + static_cast<long>(o + k) * in, mask, xv);
         h[k] = _mm256_srai_epi32(p, 16);
         l[k] = _mm256_and_si256(p, low16);
       }
-      alignas(32) std::int32_t hs[8], ls[8];
-      _mm256_store_si256(reinterpret_cast<__m256i*>(hs), reduce8(h));
-      _mm256_store_si256(reinterpret_cast<__m256i*>(ls), reduce8(l));
-      for (int k = 0; k < 8; ++k) finish(o + k, static_cast<std::int64_t>(hs[k]) * 65536 + ls[k]);
+      const __m256i hs = reduce8(h), ls = reduce8(l);
+      // The odd last column of the eight rows (a gather of int16 at stride in), the
+      // bias, then total = hs 2^16 + ls + odd + bias in int64, four lanes at a time.
+      __m256i odd_sum = _mm256_setzero_si256();
+      if (odd) {
+        // The word of columns in - 2 and in - 1 of each row (in >= 3 here: inside the
+        // row), its high half sign-extended.
+        const __m256i col = _mm256_srai_epi32(
+            _mm256_i32gather_epi32(reinterpret_cast<const int*>(W + static_cast<long>(o) * in + in - 2),
+                                   _mm256_mullo_epi32(step, _mm256_set1_epi32(in)), 2),
+            16);
+        odd_sum = _mm256_mullo_epi32(col, _mm256_set1_epi32(x[in - 1]));
+      }
+      const __m256i b = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(bias + o));
+      // (multiplier, shift, pre-shift) of the eight channels: stride-3 gathers.
+      const __m256i m = _mm256_i32gather_epi32(requant + 3 * o, rq_index, 4);
+      const __m256i sh = _mm256_i32gather_epi32(requant + 3 * o + 1, rq_index, 4);
+      const __m256i pre = _mm256_i32gather_epi32(requant + 3 * o + 2, rq_index, 4);
+      __m256i n32[2];
+      for (int half = 0; half < 2; ++half) {
+        const __m256i t = _mm256_add_epi64(_mm256_add_epi64(_mm256_slli_epi64(widen_half(hs, half), 16), widen_half(ls, half)),
+                                           _mm256_add_epi64(widen_half(odd_sum, half), widen_half(b, half)));
+        n32[half] = narrow4_avx2(t, widen_half(pre, half));
+      }
+      // The low 32 bits of the eight int64 lanes, in order.
+      const __m256i pick = _mm256_setr_epi32(0, 2, 4, 6, 0, 2, 4, 6);
+      const __m256i acc = _mm256_permute2x128_si256(_mm256_permutevar8x32_epi32(n32[0], pick),
+                                                    _mm256_permutevar8x32_epi32(n32[1], pick), 0x20);
+      const __m256i c = requantize8_avx2(acc, m, sh, lov, hiv);
+      _mm_storeu_si128(reinterpret_cast<__m128i*>(y + o),
+                       _mm_packs_epi32(_mm256_castsi256_si128(c), _mm256_extracti128_si256(c, 1)));
     }
     for (; o < out; ++o) {
       const __m256i p = narrow_row(W + static_cast<long>(o) * in, mask, xv);
@@ -571,8 +650,6 @@ __attribute__((target("avx2"))) inline void requantize_row_avx2(const std::int32
                                                                 const std::int32_t* rq, int out, std::int16_t* y,
                                                                 std::int32_t lo, std::int32_t hi) {
   const __m256i idx = _mm256_setr_epi32(0, 2, 4, 6, 1, 3, 5, 7);
-  const __m256i zero = _mm256_setzero_si256(), one = _mm256_set1_epi32(1);
-  const __m256i nudge = _mm256_set1_epi64x(std::int64_t{1} << 30);
   const __m256i lov = _mm256_set1_epi32(lo), hiv = _mm256_set1_epi32(hi);
   int o = 0;
   for (; o + 7 < out; o += 8) {
@@ -582,23 +659,7 @@ __attribute__((target("avx2"))) inline void requantize_row_avx2(const std::int32
     const __m256i sh = _mm256_permute2x128_si256(pa, pb, 0x31);
     const __m256i x = _mm256_add_epi32(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(acc + o)),
                                        _mm256_loadu_si256(reinterpret_cast<const __m256i*>(bias + o)));
-    const __m256i left = _mm256_max_epi32(sh, zero);
-    const __m256i right = _mm256_max_epi32(_mm256_sub_epi32(zero, sh), zero);
-    const __m256i limit = _mm256_srlv_epi32(_mm256_set1_epi32(INT32_MAX), left);
-    const __m256i over = _mm256_cmpgt_epi32(x, limit);
-    const __m256i under = _mm256_cmpgt_epi32(_mm256_sub_epi32(_mm256_sub_epi32(zero, limit), one), x);
-    __m256i v = _mm256_sllv_epi32(x, left);
-    v = _mm256_blendv_epi8(v, _mm256_set1_epi32(INT32_MAX), over);
-    v = _mm256_blendv_epi8(v, _mm256_set1_epi32(INT32_MIN), under);
-    const __m256i even = _mm256_srli_epi64(_mm256_add_epi64(_mm256_mul_epi32(v, m), nudge), 31);
-    const __m256i odd = _mm256_slli_epi64(
-        _mm256_add_epi64(_mm256_mul_epi32(_mm256_srli_epi64(v, 32), _mm256_srli_epi64(m, 32)), nudge), 1);
-    const __m256i h = _mm256_blend_epi32(even, odd, 0xAA);
-    const __m256i mask = _mm256_sub_epi32(_mm256_sllv_epi32(one, right), one);
-    const __m256i remainder = _mm256_and_si256(h, mask);
-    const __m256i threshold = _mm256_sub_epi32(_mm256_srli_epi32(mask, 1), _mm256_cmpgt_epi32(zero, h));
-    const __m256i r = _mm256_sub_epi32(_mm256_srav_epi32(h, right), _mm256_cmpgt_epi32(remainder, threshold));
-    const __m256i c = _mm256_min_epi32(_mm256_max_epi32(r, lov), hiv);
+    const __m256i c = requantize8_avx2(x, m, sh, lov, hiv);
     _mm_storeu_si128(reinterpret_cast<__m128i*>(y + o),
                      _mm_packs_epi32(_mm256_castsi256_si128(c), _mm256_extracti128_si256(c, 1)));
   }
