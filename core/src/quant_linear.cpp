@@ -311,11 +311,6 @@ void linear_sse2(const std::int16_t* W, const std::int32_t* bias, const std::int
 namespace {
 using x86::hsum_wide_avx2;
 
-// int16 weights with in <= 16 (the input layers of kFlagInt16InputLayers: 13 observation
-// or 6 action columns): one VPMADDWD per output covers its whole row (masked loads of
-// the in / 2 whole words, an odd last column added in scalar), and eight outputs' pair
-// sums are reduced together (high and low 16 bits as in linear_w16_avx2, one HADD tree).
-// The row-at-a-time loop below would spend its time in per-output horizontal sums.
 // requantize() of eight int32 lanes, per-lane multiplier m and shift sh, clamped to
 // [lo, hi]: a saturating left shift by max(shift, 0), the rounding doubling high
 // multiply as floor((x M + 2^30) / 2^31) (equal to the reference's for M >= 2^30), then
@@ -343,7 +338,7 @@ __attribute__((target("avx2"))) inline __m256i requantize8_avx2(__m256i x, __m25
   return _mm256_min_epi32(_mm256_max_epi32(r, lov), hiv);
 }
 
-// rounding_narrow_i64() of four int64 lanes by per-lane exponents e (0 .. 62, int64
+// rounding_narrow_i64() of four int64 lanes by per-lane exponents e (0 .. kMaxPreShift, int64
 // lanes): (t >> e) rounded half away from zero, saturated to int32, in the low 32 bits of
 // each lane. AVX2 has no arithmetic 64-bit shift: the sign is filled in by hand.
 __attribute__((target("avx2"))) inline __m256i narrow4_avx2(__m256i t, __m256i e) {
@@ -365,6 +360,12 @@ __attribute__((target("avx2"))) inline __m256i widen_half(__m256i v, int half) {
   return _mm256_cvtepi32_epi64(half == 0 ? _mm256_castsi256_si128(v) : _mm256_extracti128_si256(v, 1));
 }
 
+// int16 weights with in <= 16 (the input layers of kFlagInt16InputLayers: 13 observation
+// or 6 action columns): one VPMADDWD per output covers its whole row (masked loads of
+// the in / 2 whole words; an odd last column by a gather), eight outputs' pair sums are
+// reduced together (high and low 16 bits as in linear_w16_avx2, one HADD tree), and their
+// int64 narrowing and requantization run in lanes. The row-at-a-time loop of
+// linear_w16_avx2 would spend its time in per-output horizontal sums.
 constexpr int kNarrowIn = 16;
 __attribute__((target("avx2"))) inline __m256i narrow_row(const std::int16_t* w, __m256i mask, __m256i xv) {
   return _mm256_madd_epi16(_mm256_maskload_epi32(reinterpret_cast<const int*>(w), mask), xv);

@@ -394,8 +394,8 @@ int main(int argc, char** argv) {
       ->capture_default_str()->check(CLI::IsMember({"auto", "wide", "narrow"}));
   std::string qz_input_layer_bits = "auto";
   qz->add_option("--input-layer-bits", qz_input_layer_bits,
-                 "Weights of the input layers enc.w0 and act.w0 with --weight-bits 8: 16, 8, or auto (16 with a "
-                 "16-bit latent)")
+                 "Weights of the input layers (fed by the observation and the action: enc.w0 and act.w0, the "
+                 "RSSM's enc.w0 and gru.in_a.w) with --weight-bits 8: 16, 8, or auto (16 with a 16-bit latent)")
       ->capture_default_str()->check(CLI::IsMember({"auto", "8", "16"}));
   std::string qz_rounding = "auto";
   qz->add_option("--weight-rounding", qz_rounding,

@@ -51,15 +51,15 @@ bool gptq_round(const std::vector<double>& w, int out, int in, const std::vector
   for (int a = 0; a < in; ++a)
     for (int b = 0; b < in; ++b) h(a, b) = c(order[static_cast<std::size_t>(a)], order[static_cast<std::size_t>(b)]);
   h.diagonal().array() += damp * mean_diag;
-  // U upper triangular with H^-1 = U^T U: row k of U, divided by U(k, k), is how the
-  // error of column k moves onto the columns after it.
-  // A covariance the dampening cannot make positive definite (it cannot be, for finite
-  // inputs; a guard, not a path): nearest rounding, which q already holds.
+  // Nearest rounding first: what q holds where the dampened covariance is not positive
+  // definite (it cannot be for the covariance of finite inputs; a guard, not a path).
   for (int o = 0; o < out; ++o)
     for (int i = 0; i < in; ++i) {
       const auto j = static_cast<std::size_t>(o) * static_cast<std::size_t>(in) + static_cast<std::size_t>(i);
       (*q)[j] = std::clamp<long>(std::lround(w[j] / step[static_cast<std::size_t>(o)]), -qmax, qmax);
     }
+  // U upper triangular with H^-1 = U^T U: row k of U, divided by U(k, k), is how the
+  // error of column k moves onto the columns after it.
   const Eigen::LLT<MatrixXd> h_llt(h);
   if (h_llt.info() != Eigen::Success) return false;
   const MatrixXd h_inv = h_llt.solve(MatrixXd::Identity(in, in));

@@ -2,7 +2,7 @@
 // Hoefler, Alistarh, "OPTQ: accurate quantization for generative pre-trained
 // transformers", ICLR 2023), for the post-training quantizers. Host only, double.
 //
-// Rounding each weight to its nearest step (the default) minimises every weight's own
+// Rounding each weight to its nearest step (`--weight-rounding nearest`) minimises every weight's own
 // error; GPTQ minimises the layer's output error on the calibration inputs instead: the
 // columns are rounded one at a time, largest input variance first, and each rounding
 // error is spread over the columns not yet rounded along the inverse input covariance

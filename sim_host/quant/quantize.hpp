@@ -45,9 +45,10 @@ struct QuantizeOptions {
   // the LayerNorm (kFlagWideResidual) where the sum fits (2^18 of those steps); else both
   // rounded to the LayerNorm's int16 input. Auto: with an int16 latent.
   Choice wide_residual = Choice::kAuto;
-  // The input layers enc.w0 and act.w0 in int16 with int8 weights elsewhere
-  // (kFlagInt16InputLayers; with few columns their int8 rounding cannot average out).
-  // Auto: with int8 weights and an int16 latent.
+  // The input layers (is_input_layer: enc.w0 and act.w0, the RSSM's enc.w0 and
+  // gru.in_a.w) in int16 with int8 weights elsewhere (kFlagInt16InputLayers; with few
+  // columns their int8 rounding cannot average out). Auto: with int8 weights and an int16
+  // latent (the RSSM's latent is always int16).
   Choice wide_input_layers = Choice::kAuto;
   // How the weights become integers: each to its nearest step, or GPTQ on the
   // calibration inputs with bias correction (quant/gptq.hpp). Auto: GPTQ with
