@@ -145,7 +145,7 @@ std::int32_t dot(const std::int8_t* a, const std::int8_t* b, int dim) {
   return s;
 }
 
-std::int64_t squared_distance(const std::int16_t* a, const std::int16_t* b, int dim) {
+std::int64_t squared_distance_reference(const std::int16_t* a, const std::int16_t* b, int dim) {
   std::int64_t s = 0;
   for (int i = 0; i < dim; ++i) {
     const std::int64_t d = a[i] - b[i];
@@ -457,6 +457,29 @@ void layer_norm_dispatch(const In* X, int ldx, int n, int dim, const std::int16_
     layer_norm_avx2<kNormFracBitsFine>(X, ldx, n, dim, gamma, beta, p, Y, ldy, out_max);
 }
 
+// The int16 latents' exact squared distance (the int16-latent matcher): differences in
+// int32 lanes (|d| <= 65534), their squares by VPMULDQ on the even and the odd lanes
+// into int64 lanes, eight elements a turn.
+DC_Q_AVX2 std::int64_t squared_distance_avx2(const std::int16_t* a, const std::int16_t* b, int dim) {
+  __m256i acc = _mm256_setzero_si256();
+  int i = 0;
+  for (; i + 8 <= dim; i += 8) {
+    const __m256i d =
+        _mm256_sub_epi32(_mm256_cvtepi16_epi32(_mm_loadu_si128(reinterpret_cast<const __m128i*>(a + i))),
+                         _mm256_cvtepi16_epi32(_mm_loadu_si128(reinterpret_cast<const __m128i*>(b + i))));
+    const __m256i odd = _mm256_srli_epi64(d, 32);
+    acc = _mm256_add_epi64(acc, _mm256_add_epi64(_mm256_mul_epi32(d, d), _mm256_mul_epi32(odd, odd)));
+  }
+  alignas(32) std::int64_t lanes[4];
+  _mm256_store_si256(reinterpret_cast<__m256i*>(lanes), acc);
+  std::int64_t s = lanes[0] + lanes[1] + lanes[2] + lanes[3];
+  for (; i < dim; ++i) {
+    const std::int64_t d = a[i] - b[i];
+    s += d * d;
+  }
+  return s;
+}
+
 }  // namespace
 
 void add_requantized(std::int16_t* y, const std::int8_t* z, int dim, std::int32_t m, std::int32_t shift) {
@@ -470,6 +493,10 @@ void add_requantized(std::int16_t* y, const std::int16_t* z, int dim, std::int32
     add_requantized_avx2(y, z, dim, m, shift);
   else
     add_requantized_reference(y, z, dim, m, shift);
+}
+
+std::int64_t squared_distance(const std::int16_t* a, const std::int16_t* b, int dim) {
+  return norms_have_avx2() ? squared_distance_avx2(a, b, dim) : squared_distance_reference(a, b, dim);
 }
 
 const char* norm_variant() { return norms_have_avx2() ? "avx2" : "reference"; }
@@ -525,6 +552,10 @@ namespace dc {
 namespace q {
 
 const char* norm_variant() { return "reference"; }
+
+std::int64_t squared_distance(const std::int16_t* a, const std::int16_t* b, int dim) {
+  return squared_distance_reference(a, b, dim);
+}
 
 void add_requantized(std::int16_t* y, const std::int8_t* z, int dim, std::int32_t m, std::int32_t shift) {
   add_requantized_reference(y, z, dim, m, shift);

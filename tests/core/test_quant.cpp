@@ -460,6 +460,18 @@ TEST_CASE("int8 distance and dot are exact") {
     d16 += static_cast<std::int64_t>(a16[i]) * b16[i];
   }
   CHECK(q::squared_distance(a16, b16, 300) == sq16);  // beyond int32: 300 x 65534^2
+  CHECK(q::squared_distance_reference(a16, b16, 300) == sq16);
+  // The build's twin on every length around its 8-element turn, and at the extremes.
+  for (int len : {0, 1, 7, 8, 9, 15, 16, 17, 128, 129}) {
+    INFO("length " << len);
+    CHECK(q::squared_distance(a16, b16, len) == q::squared_distance_reference(a16, b16, len));
+  }
+  static std::int16_t hi16[64], lo16[64];
+  for (int i = 0; i < 64; ++i) {
+    hi16[i] = 32767;
+    lo16[i] = -32767;
+  }
+  CHECK(q::squared_distance(hi16, lo16, 64) == 64 * std::int64_t{65534} * 65534);
   CHECK(q::dot(a16, b16, 300) == d16);
 }
 

@@ -151,6 +151,9 @@ std::int32_t squared_distance(const std::int8_t* a, const std::int8_t* b, int di
 std::int32_t dot(const std::int8_t* a, const std::int8_t* b, int dim);
 std::int64_t squared_distance(const std::int16_t* a, const std::int16_t* b, int dim);
 std::int64_t dot(const std::int16_t* a, const std::int16_t* b, int dim);
+// The plain loop the int16 squared_distance() (x86-64: an AVX2 twin where the CPU has it)
+// must equal.
+std::int64_t squared_distance_reference(const std::int16_t* a, const std::int16_t* b, int dim);
 
 }  // namespace q
 }  // namespace dc
