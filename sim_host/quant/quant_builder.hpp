@@ -57,6 +57,13 @@ struct FLayer {
 
 inline double silu(double x) { return x / (1.0 + std::exp(-x)); }
 
+// A Linear's input x into the calibration's `layer` moments (GPTQ), when c records them
+// (C: quantize.cpp's or quantize_rssm.cpp's calibration, with a bool `inputs`).
+template <class C>
+void see_inputs(C* c, LayerInputs C::*layer, const Vec& x) {
+  if (c != nullptr && c->inputs) (c->*layer).see(x);
+}
+
 // Largest |value| seen per quantization domain, and a histogram of |value| (64 bins per
 // octave from 2^-40) for percentile calibration.
 struct Range {

@@ -67,10 +67,6 @@ struct Calibration {
   LayerInputs enc0_in, enc1_in, proj0_in, proj1_in, act0_in, act1_in, pred0_in, pred1_in, pred2_in;
 };
 
-void see_inputs(Calibration* c, LayerInputs Calibration::*layer, const Vec& x) {
-  if (c != nullptr && c->inputs) (c->*layer).see(x);
-}
-
 Vec encode(const FloatJepa& m, const float* o, Calibration* c) {
   Vec x(o, o + m.obs);
   if (c != nullptr) {
@@ -136,8 +132,7 @@ bool quantize_jepa(const ModelView& fm, const sim::DemoSet& calib, const Quantiz
     return false;
   }
   Calibration c;
-  using Rounding = QuantizeOptions::Rounding;
-  c.inputs = opt.weight_rounding == Rounding::kGptq || (opt.weight_rounding == Rounding::kAuto && opt.weight_bits == 8);
+  c.inputs = opt.gptq();
   QuantizeReport rep;
   const auto steps = calib.observations.size() / static_cast<std::size_t>(m.obs);
   for (std::size_t t = 0; t < steps; ++t) {

@@ -55,6 +55,9 @@ struct QuantizeOptions {
   // int8 weights (measured: docs/quantization.md), nearest with int16 ones.
   enum class Rounding { kAuto, kNearest, kGptq };
   Rounding weight_rounding = Rounding::kAuto;
+  bool gptq() const {
+    return weight_rounding == Rounding::kGptq || (weight_rounding == Rounding::kAuto && weight_bits == 8);
+  }
   double gptq_damp = 0.01;  // GPTQ's dampening, x the input covariance's mean diagonal
 };
 

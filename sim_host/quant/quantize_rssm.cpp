@@ -25,10 +25,6 @@ struct RssmCalibration {
   std::vector<LayerInputs> block_in, gate_in;
 };
 
-void see_inputs(RssmCalibration* c, LayerInputs* layer, const Vec& x) {
-  if (c != nullptr && c->inputs) layer->see(x);
-}
-
 double sigmoid(double x) { return 1.0 / (1.0 + std::exp(-x)); }
 
 // The float RSSM (RssmModel, SPEC section 2) in double, recording ranges when `c` is set.
@@ -85,18 +81,18 @@ struct FloatRssm {
   Vec encode(const float* o, RssmCalibration* c) const {
     Vec x(o, o + obs);
     if (c != nullptr) c->obs.see(x);
-    see_inputs(c, c ? &c->enc0_in : nullptr, x);
+    see_inputs(c, &RssmCalibration::enc0_in, x);
     const Vec a0 = dense(enc0, x, c ? &c->enc0 : nullptr);
-    see_inputs(c, c ? &c->enc1_in : nullptr, a0);
+    see_inputs(c, &RssmCalibration::enc1_in, a0);
     const Vec e_in = enc1.linear(a0);
     if (c != nullptr) c->embed_in.see(e_in);
     const Vec e = layer_norm(e_in, eln_g, eln_b, ln_eps);
     if (c != nullptr) c->embed.see(e);
     Vec in(static_cast<std::size_t>(deter), 0.0);
     in.insert(in.end(), e.begin(), e.end());
-    see_inputs(c, c ? &c->post0_in : nullptr, in);
+    see_inputs(c, &RssmCalibration::post0_in, in);
     const Vec p0 = dense(post0, in, c ? &c->post0 : nullptr);
-    see_inputs(c, c ? &c->post1_in : nullptr, p0);
+    see_inputs(c, &RssmCalibration::post1_in, p0);
     const Vec logits = post1.linear(p0);
     if (c != nullptr) c->post_logits.see(logits);
     Vec s(static_cast<std::size_t>(deter), 0.0);
@@ -109,9 +105,9 @@ struct FloatRssm {
     const Vec h(s.begin(), s.begin() + deter), z(s.begin() + deter, s.end());
     Vec ac(static_cast<std::size_t>(act));
     for (int i = 0; i < act; ++i) ac[static_cast<std::size_t>(i)] = std::clamp(static_cast<double>(a[i]), -1.0, 1.0);
-    see_inputs(c, c ? &c->in_h_in : nullptr, h);
-    see_inputs(c, c ? &c->in_z_in : nullptr, z);
-    see_inputs(c, c ? &c->in_a_in : nullptr, ac);
+    see_inputs(c, &RssmCalibration::in_h_in, h);
+    see_inputs(c, &RssmCalibration::in_z_in, z);
+    see_inputs(c, &RssmCalibration::in_a_in, ac);
     Vec x = dense(in_h, h, c ? &c->in_h : nullptr);
     const Vec xz = dense(in_z, z, c ? &c->in_z : nullptr), xa = dense(in_a, ac, c ? &c->in_a : nullptr);
     x.insert(x.end(), xz.begin(), xz.end());
@@ -161,11 +157,11 @@ struct FloatRssm {
       }
     if (c != nullptr) c->reset_cand.see(rc);
     const Vec hn(next.begin(), next.begin() + deter);
-    see_inputs(c, c ? &c->prior0_in : nullptr, hn);
+    see_inputs(c, &RssmCalibration::prior0_in, hn);
     const Vec q0 = dense(prior0, hn, c ? &c->prior0 : nullptr);
-    see_inputs(c, c ? &c->prior1_in : nullptr, q0);
+    see_inputs(c, &RssmCalibration::prior1_in, q0);
     const Vec q1 = dense(prior1, q0, c ? &c->prior1 : nullptr);
-    see_inputs(c, c ? &c->prior2_in : nullptr, q1);
+    see_inputs(c, &RssmCalibration::prior2_in, q1);
     const Vec logits = prior2.linear(q1);
     if (c != nullptr) c->prior_logits.see(logits);
     const Vec zn = one_hot(logits);
@@ -218,8 +214,7 @@ bool quantize_rssm(const ModelView& fm, const sim::DemoSet& calib, const Quantiz
     return false;
   }
   RssmCalibration c;
-  using Rounding = QuantizeOptions::Rounding;
-  c.inputs = opt.weight_rounding == Rounding::kGptq || (opt.weight_rounding == Rounding::kAuto && opt.weight_bits == 8);
+  c.inputs = opt.gptq();
   QuantizeReport rep;
   const auto steps = calib.observations.size() / static_cast<std::size_t>(m.obs);
   for (std::size_t t = 0; t < steps; ++t) {
