@@ -289,13 +289,12 @@ int tick_callgrind(const dc::ModelView& view, TickKind kind, const char* what) {
   c.execution_horizon = 30;
   c.inference_delay = 1;
   g_kind = kind;
-  const bool bound =
-      kind == TickKind::kWide
-          ? g_wide_tick_model.bind(view) == dc::Error::kOk && g_wide_tick_cycle.configure(c, &g_wide_tick_model) == dc::Error::kOk
-      : kind == TickKind::kFloat
-          ? g_float_tick_model.bind(view) == dc::Error::kOk &&
-                g_float_tick_cycle.configure(c, &g_float_tick_model) == dc::Error::kOk
-          : g_tick_model.bind(view) == dc::Error::kOk && g_tick_cycle.configure(c, &g_tick_model) == dc::Error::kOk;
+  auto bind = [&](auto& model, auto& cycle) {
+    return model.bind(view) == dc::Error::kOk && cycle.configure(c, &model) == dc::Error::kOk;
+  };
+  const bool bound = kind == TickKind::kWide    ? bind(g_wide_tick_model, g_wide_tick_cycle)
+                     : kind == TickKind::kFloat ? bind(g_float_tick_model, g_float_tick_cycle)
+                                                : bind(g_tick_model, g_tick_cycle);
   if (!bound) return 1;
   std::memcpy(g_chunks, s.fpool.actions, sizeof g_chunks);
   for (int t = 0; t < 300; ++t) int8_control_tick(s.obs.data() + static_cast<std::size_t>(t) * 13);
