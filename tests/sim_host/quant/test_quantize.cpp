@@ -110,7 +110,7 @@ TEST_CASE("quantize: LeWM, int16 latent, activations and weights") { check_model
 // int8 weights but the input layers', GPTQ-rounded: the variant with int8 weights that
 // agrees (docs/quantization.md).
 TEST_CASE("quantize: LeWM, 16 / 16 / 8 bits, int16 input layers, GPTQ") {
-  check_model("lewm", 16, 16, 0.98, 8, 0.1, true, true, true);
+  check_model("lewm", 16, 16, 0.98, 8, 0.1, /*element_inputs=*/true, /*int16_input_layers=*/true, /*gptq=*/true);
 }
 // The layout before per-element inputs and Q15 norms (flags 0 / kFlagInt16Weights only).
 TEST_CASE("quantize: LeWM, 16 / 16 / 16 bits, per-tensor inputs and Q11 norms") {
@@ -122,7 +122,7 @@ TEST_CASE("quantize: RSSM, all int8") { check_model("rssm", 16, 8, 0.4, 8, 0.5);
 // int8 weights with int16 activations, GPTQ-rounded, the input layers int16 (the RSSM's
 // defaults with --weight-bits 8).
 TEST_CASE("quantize: RSSM, int16 activations, int8 weights, int16 input layers, GPTQ") {
-  check_model("rssm", 16, 16, 0.85, 8, 0.1, true, true, true);
+  check_model("rssm", 16, 16, 0.85, 8, 0.1, /*element_inputs=*/true, /*int16_input_layers=*/true, /*gptq=*/true);
 }
 #endif
 
