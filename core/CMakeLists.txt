@@ -6,6 +6,8 @@ add_library(dc_core STATIC
   src/latent_matcher.cpp
   src/model_format.cpp
   src/quant_kernels.cpp
+  src/quant_kernels_m7.cpp
+  src/quant_kernels_neon.cpp
   src/quant_linear.cpp
 )
 add_library(dreamchunk::core ALIAS dc_core)

@@ -1,30 +1,10 @@
 #include "dreamchunk/quant/int8_kernels.hpp"
 
 #include "dreamchunk/quant/fixed_point.hpp"
+#include "quant_twins.hpp"
 
 namespace dc {
 namespace q {
-namespace {
-
-// Normalised value in Q11 from x and 1/sqrt(v), bounded so that x gamma fits int32.
-inline std::int32_t normalise(std::int32_t x, const QuantizedMultiplier& r) {
-  return clamp_i32(multiply_by_quantized_multiplier(x, r.multiplier, r.shift + kNormFracBits), -65535, 65535);
-}
-
-// n x gamma in Q11 x gamma steps. Q11: the normalised value rounded to Q11, then the
-// product (int32). Q15 (kFlagNormQ15): rounded to Q15 (same bound, 2^4 finer), the product
-// in int64, then rounded to Q11 x gamma (ties away from zero): one rounding after the
-// multiplication instead of one before it.
-inline std::int32_t normalised_times_gamma(std::int32_t x, const QuantizedMultiplier& r, std::int32_t gamma,
-                                           std::int32_t frac_bits) {
-  if (frac_bits == kNormFracBits) return normalise(x, r) * gamma;
-  constexpr int kExtra = kNormFracBitsFine - kNormFracBits;
-  const std::int32_t n = clamp_i32(multiply_by_quantized_multiplier(x, r.multiplier, r.shift + kNormFracBitsFine),
-                                   -(65535 << kExtra), 65535 << kExtra);
-  return rounding_narrow_i64(static_cast<std::int64_t>(n) * gamma, kExtra);
-}
-
-}  // namespace
 
 void linear_reference(const std::int8_t* W, const std::int32_t* bias, const std::int32_t* requant,
                       int out, int in, const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy,
@@ -65,18 +45,11 @@ std::int32_t silu_lut(std::int32_t t, const std::int16_t* lut, std::int32_t frac
 
 void gru_update_reference(const std::int16_t* gates, int blocks, int block, const std::int16_t* h,
                           const GruTables& t, std::int16_t* h_next) {
-  for (int g = 0; g < blocks; ++g) {
-    const std::int16_t* gr = gates + 3 * block * g;
+  for (int g = 0; g < blocks; ++g)
     for (int j = 0; j < block; ++j) {
       const int i = g * block + j;
-      const std::int32_t r = sigmoid_lut(gr[j], t.reset);
-      const std::int32_t rc = clamp_i32(multiply_by_quantized_multiplier(r * gr[block + j], t.reset_multiplier, t.reset_shift),
-                                        -32767, 32767);
-      const std::int32_t c = tanh_lut(rc, t.candidate);
-      const std::int32_t u = sigmoid_lut(gr[2 * block + j], t.update);
-      h_next[i] = static_cast<std::int16_t>(h[i] + rounding_divide_by_pot(u * (c - h[i]), 15));
+      h_next[i] = gru_element(gates + 3 * block * g, block, j, h[i], t);
     }
-  }
 }
 
 void rms_norm_silu_reference(std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
@@ -94,32 +67,6 @@ void rms_norm_silu_reference(std::int16_t* X, int ldx, int n, int dim, const std
   }
 }
 
-// In: int16 rows, or int32 rows of the wide residual (|x| <= 2^18, dim <= 256: the sum
-// and d = dim x - sum stay within int32, d^2 summed over dim within int64).
-template <class In, class Out>
-void layer_norm_impl(const In* X, int ldx, int n, int dim, const std::int16_t* gamma,
-                     const std::int32_t* beta, const NormParams& p, Out* Y, int ldy, std::int32_t out_max) {
-  for (int r = 0; r < n; ++r) {
-    const In* x = X + static_cast<long>(r) * ldx;
-    Out* y = Y + static_cast<long>(r) * ldy;
-    std::int32_t sum = 0;
-    for (int i = 0; i < dim; ++i) sum += x[i];
-    // d = dim (x - mean): exact, no division.
-    std::int64_t ss = 0;
-    for (int i = 0; i < dim; ++i) {
-      const std::int64_t d = static_cast<std::int64_t>(x[i]) * dim - sum;
-      ss += d * d;
-    }
-    const QuantizedMultiplier inv = reciprocal_sqrt(ss / dim + p.eps);
-    for (int i = 0; i < dim; ++i) {
-      const std::int32_t d = x[i] * dim - sum;
-      const std::int32_t ng = normalised_times_gamma(d, inv, gamma[i], p.norm_frac_bits);
-      const std::int32_t v = multiply_by_quantized_multiplier(ng, p.gamma_multiplier, p.gamma_shift);
-      y[i] = static_cast<Out>(clamp_i32(saturate_i32(static_cast<std::int64_t>(v) + beta[i]), -out_max, out_max));
-    }
-  }
-}
-
 void layer_norm_reference(const std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
                           const std::int32_t* beta, const NormParams& p, std::int8_t* Y, int ldy) {
   layer_norm_impl(X, ldx, n, dim, gamma, beta, p, Y, ldy, 127);
@@ -130,7 +77,7 @@ void layer_norm_reference(const std::int16_t* X, int ldx, int n, int dim, const 
   layer_norm_impl(X, ldx, n, dim, gamma, beta, p, Y, ldy, 32767);
 }
 
-std::int32_t squared_distance(const std::int8_t* a, const std::int8_t* b, int dim) {
+std::int32_t squared_distance_reference(const std::int8_t* a, const std::int8_t* b, int dim) {
   std::int32_t s = 0;
   for (int i = 0; i < dim; ++i) {
     const std::int32_t d = a[i] - b[i];
@@ -165,27 +112,6 @@ std::int64_t dot(const std::int16_t* a, const std::int16_t* b, int dim) {
 
 namespace dc {
 namespace q {
-namespace {
-// The requantized z is first clamped to +-65535: beyond it y + z saturates either way
-// (|y| <= 32767), and the int32 sum cannot overflow.
-template <class Z>
-void add_requantized_impl(std::int16_t* y, const Z* z, int dim, std::int32_t m, std::int32_t shift) {
-  for (int i = 0; i < dim; ++i) {
-    const std::int32_t r = clamp_i32(multiply_by_quantized_multiplier(z[i], m, shift), -65535, 65535);
-    y[i] = static_cast<std::int16_t>(clamp_i32(y[i] + r, -32767, 32767));
-  }
-}
-// |p 2^2| <= 2^17 and the clamped z term <= 2^18: the int32 sum cannot overflow.
-template <class Z>
-void add_residual_wide_impl(const std::int16_t* p, const Z* z, int dim, std::int32_t m, std::int32_t shift,
-                            std::int32_t* r) {
-  for (int i = 0; i < dim; ++i) {
-    const std::int32_t zq =
-        clamp_i32(multiply_by_quantized_multiplier(z[i], m, shift), -kWideResidualMax, kWideResidualMax);
-    r[i] = clamp_i32(p[i] * (1 << kWideResidualShift) + zq, -kWideResidualMax, kWideResidualMax);
-  }
-}
-}  // namespace
 
 void add_residual_wide_reference(const std::int16_t* p, const std::int8_t* z, int dim, std::int32_t m,
                                  std::int32_t shift, std::int32_t* r) {
@@ -411,6 +337,29 @@ DC_Q_AVX2 void layer_norm_avx2(const In* X, int ldx, int n, int dim, const std::
   }
 }
 
+// The GRU's gated update eight elements of a block at a time: the three tables by
+// silu_lut8, r g_c in int32 (|r| <= 32767, |g_c| <= 32767), u (c - h) < 2^31 as the
+// reference's bound; the block's tail by the reference's element.
+DC_Q_AVX2 void gru_update_avx2(const std::int16_t* gates, int blocks, int block, const std::int16_t* h,
+                               const GruTables& t, std::int16_t* h_next) {
+  const int end = block / 8 * 8;
+  for (int g = 0; g < blocks; ++g) {
+    const std::int16_t* gr = gates + 3 * block * g;
+    const std::int16_t* hg = h + g * block;
+    std::int16_t* out = h_next + g * block;
+    for (int j = 0; j < end; j += 8) {
+      const __m256i r = silu_lut8(load8_i16(gr + j), t.reset, 0, 32767);
+      const __m256i rc = clamp8(mbqm8(_mm256_mullo_epi32(r, load8_i16(gr + block + j)), t.reset_multiplier, t.reset_shift),
+                                -32767, 32767);
+      const __m256i c = silu_lut8(rc, t.candidate, 0, 32767);
+      const __m256i u = silu_lut8(load8_i16(gr + 2 * block + j), t.update, 0, 32767);
+      const __m256i hv = load8_i16(hg + j);
+      store8_i16(out + j, _mm256_add_epi32(hv, rounding_divide_by_pot8(_mm256_mullo_epi32(u, _mm256_sub_epi32(c, hv)), 15)));
+    }
+    for (int j = end; j < block; ++j) out[j] = gru_element(gr, block, j, hg[j], t);
+  }
+}
+
 DC_Q_AVX2 inline __m256i load8_i8(const std::int8_t* p) {
   return _mm256_cvtepi8_epi32(_mm_loadl_epi64(reinterpret_cast<const __m128i*>(p)));
 }
@@ -480,6 +429,24 @@ DC_Q_AVX2 std::int64_t squared_distance_avx2(const std::int16_t* a, const std::i
   return s;
 }
 
+
+// The int8 latents' squared distance: differences in int16 lanes (|d| <= 254), VPMADDWD
+// pair sums of their squares into int32 lanes (the reference's int32 bound), 16 a turn.
+DC_Q_AVX2 std::int32_t squared_distance_avx2(const std::int8_t* a, const std::int8_t* b, int dim) {
+  __m256i acc = _mm256_setzero_si256();
+  int i = 0;
+  for (; i + 16 <= dim; i += 16) {
+    const __m256i d = _mm256_sub_epi16(_mm256_cvtepi8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(a + i))),
+                                       _mm256_cvtepi8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(b + i))));
+    acc = _mm256_add_epi32(acc, _mm256_madd_epi16(d, d));
+  }
+  alignas(32) std::int32_t lanes[8];
+  _mm256_store_si256(reinterpret_cast<__m256i*>(lanes), acc);
+  std::int32_t s = 0;
+  for (std::int32_t v : lanes) s += v;
+  return s + squared_distance_reference(a + i, b + i, dim - i);
+}
+
 }  // namespace
 
 void add_requantized(std::int16_t* y, const std::int8_t* z, int dim, std::int32_t m, std::int32_t shift) {
@@ -497,6 +464,17 @@ void add_requantized(std::int16_t* y, const std::int16_t* z, int dim, std::int32
 
 std::int64_t squared_distance(const std::int16_t* a, const std::int16_t* b, int dim) {
   return norms_have_avx2() ? squared_distance_avx2(a, b, dim) : squared_distance_reference(a, b, dim);
+}
+std::int32_t squared_distance(const std::int8_t* a, const std::int8_t* b, int dim) {
+  return norms_have_avx2() ? squared_distance_avx2(a, b, dim) : squared_distance_reference(a, b, dim);
+}
+
+void gru_update(const std::int16_t* gates, int blocks, int block, const std::int16_t* h, const GruTables& t,
+                std::int16_t* h_next) {
+  if (norms_have_avx2())
+    gru_update_avx2(gates, blocks, block, h, t, h_next);
+  else
+    gru_update_reference(gates, blocks, block, h, t, h_next);
 }
 
 const char* norm_variant() { return norms_have_avx2() ? "avx2" : "reference"; }
@@ -546,54 +524,64 @@ void layer_norm_wide(const std::int32_t* X, int ldx, int n, int dim, const std::
 }  // namespace q
 }  // namespace dc
 
-#else  // no optimised twin on this target
+#else  // Arm: the twins of quant_kernels_neon.cpp / quant_kernels_m7.cpp; elsewhere the references
+
+#if defined(DC_Q_TWINS_M7) || defined(DC_Q_TWINS_NEON)
+#define DC_Q_TWIN(f) twin::f
+#define DC_Q_TWIN_NAME twin::kName
+#else
+#define DC_Q_TWIN(f) f##_reference
+#define DC_Q_TWIN_NAME "reference"
+#endif
 
 namespace dc {
 namespace q {
 
-const char* norm_variant() { return "reference"; }
+const char* norm_variant() { return DC_Q_TWIN_NAME; }
 
-std::int64_t squared_distance(const std::int16_t* a, const std::int16_t* b, int dim) {
-  return squared_distance_reference(a, b, dim);
+std::int32_t squared_distance(const std::int8_t* a, const std::int8_t* b, int dim) {
+  return DC_Q_TWIN(squared_distance)(a, b, dim);
 }
-
+std::int64_t squared_distance(const std::int16_t* a, const std::int16_t* b, int dim) {
+  return DC_Q_TWIN(squared_distance)(a, b, dim);
+}
 void add_requantized(std::int16_t* y, const std::int8_t* z, int dim, std::int32_t m, std::int32_t shift) {
-  add_requantized_reference(y, z, dim, m, shift);
+  DC_Q_TWIN(add_requantized)(y, z, dim, m, shift);
 }
 void add_requantized(std::int16_t* y, const std::int16_t* z, int dim, std::int32_t m, std::int32_t shift) {
-  add_requantized_reference(y, z, dim, m, shift);
+  DC_Q_TWIN(add_requantized)(y, z, dim, m, shift);
 }
-
 void rms_norm_silu(std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma, const NormParams& p,
                    const std::int16_t* lut) {
-  rms_norm_silu_reference(X, ldx, n, dim, gamma, p, lut);
+  DC_Q_TWIN(rms_norm_silu)(X, ldx, n, dim, gamma, p, lut);
 }
-
 void layer_norm(const std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
                 const std::int32_t* beta, const NormParams& p, std::int8_t* Y, int ldy) {
-  layer_norm_reference(X, ldx, n, dim, gamma, beta, p, Y, ldy);
+  DC_Q_TWIN(layer_norm)(X, ldx, n, dim, gamma, beta, p, Y, ldy);
 }
-
 void layer_norm(const std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
                 const std::int32_t* beta, const NormParams& p, std::int16_t* Y, int ldy) {
-  layer_norm_reference(X, ldx, n, dim, gamma, beta, p, Y, ldy);
+  DC_Q_TWIN(layer_norm)(X, ldx, n, dim, gamma, beta, p, Y, ldy);
 }
-
 void add_residual_wide(const std::int16_t* p, const std::int8_t* z, int dim, std::int32_t m, std::int32_t shift,
                        std::int32_t* r) {
-  add_residual_wide_reference(p, z, dim, m, shift, r);
+  DC_Q_TWIN(add_residual_wide)(p, z, dim, m, shift, r);
 }
 void add_residual_wide(const std::int16_t* p, const std::int16_t* z, int dim, std::int32_t m, std::int32_t shift,
                        std::int32_t* r) {
-  add_residual_wide_reference(p, z, dim, m, shift, r);
+  DC_Q_TWIN(add_residual_wide)(p, z, dim, m, shift, r);
 }
 void layer_norm_wide(const std::int32_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
                      const std::int32_t* beta, const NormParams& p, std::int8_t* Y, int ldy) {
-  layer_norm_wide_reference(X, ldx, n, dim, gamma, beta, p, Y, ldy);
+  DC_Q_TWIN(layer_norm_wide)(X, ldx, n, dim, gamma, beta, p, Y, ldy);
 }
 void layer_norm_wide(const std::int32_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
                      const std::int32_t* beta, const NormParams& p, std::int16_t* Y, int ldy) {
-  layer_norm_wide_reference(X, ldx, n, dim, gamma, beta, p, Y, ldy);
+  DC_Q_TWIN(layer_norm_wide)(X, ldx, n, dim, gamma, beta, p, Y, ldy);
+}
+void gru_update(const std::int16_t* gates, int blocks, int block, const std::int16_t* h, const GruTables& t,
+                std::int16_t* h_next) {
+  DC_Q_TWIN(gru_update)(gates, blocks, block, h, t, h_next);
 }
 
 }  // namespace q

@@ -135,7 +135,7 @@ int main() {
     s0 = timer_now();
     dc::q::rms_norm_silu(y, Caps::kMaxWidth, c.candidates, pred1.out, pred1.norm, pred1.np, pred1.lut);
     const std::uint32_t norm = (timer_now() - s0) * kInstructionsPerCount;
-    const long macs = static_cast<long>(pred1.out) * pred1.in * c.candidates;
+    const long pred1_macs = static_cast<long>(pred1.out) * pred1.in * c.candidates;
     std::printf("pred.w1 (%d x %d) for N = %d: linear %lu instructions (%.2f per MAC), RMSNorm + SiLU %lu (%.1f per element)\n",
                 pred1.out, pred1.in, c.candidates, static_cast<unsigned long>(lin), static_cast<double>(lin) / static_cast<double>(macs),
                 static_cast<unsigned long>(norm), static_cast<double>(norm) / (pred1.out * c.candidates));

@@ -351,7 +351,7 @@ TEST_CASE("RMSNorm + SiLU and LayerNorm: the build's twins equal the references 
     p.gamma_shift = random_i32(rng, -24, 4);  // both branches of the requantization
     p.lut_frac_bits = wide ? 0 : 7;
     p.out_max = wide ? 32767 : 127;
-    p.norm_frac_bits = t % 3 == 0 ? q::kNormFracBitsFine : q::kNormFracBits;  // Q15: the dispatch keeps the reference
+    p.norm_frac_bits = t % 3 == 0 ? q::kNormFracBitsFine : q::kNormFracBits;  // both Q formats in every twin
     q::rms_norm_silu(x, 72, n, dim, g, p, lut);
     q::rms_norm_silu_reference(xr, 72, n, dim, g, p, lut);
     q::layer_norm(xr, 72, n, dim, g, beta, p, y16, 72);  // xr: the same input rows again
@@ -448,7 +448,18 @@ TEST_CASE("int8 distance and dot are exact") {
     d += a[i] * b[i];
   }
   CHECK(q::squared_distance(a, b, 300) == sq);
+  CHECK(q::squared_distance_reference(a, b, 300) == sq);
   CHECK(q::dot(a, b, 300) == d);
+  static std::int8_t hi8[64], lo8[64];
+  for (int i = 0; i < 64; ++i) {
+    hi8[i] = 127;
+    lo8[i] = -127;
+  }
+  CHECK(q::squared_distance(hi8, lo8, 64) == 64 * 254 * 254);
+  for (int len : {0, 1, 3, 4, 7, 8, 9, 15, 16, 17, 31, 32, 33, 128, 129}) {
+    INFO("int8 length " << len);
+    CHECK(q::squared_distance(a, b, len) == q::squared_distance_reference(a, b, len));
+  }
   static std::int16_t a16[300], b16[300];
   for (int i = 0; i < 300; ++i) {
     a16[i] = static_cast<std::int16_t>(random_i32(rng, -32767, 32767));
@@ -462,7 +473,7 @@ TEST_CASE("int8 distance and dot are exact") {
   CHECK(q::squared_distance(a16, b16, 300) == sq16);  // beyond int32: 300 x 65534^2
   CHECK(q::squared_distance_reference(a16, b16, 300) == sq16);
   // The build's twin on every length around its 8-element turn, and at the extremes.
-  for (int len : {0, 1, 7, 8, 9, 15, 16, 17, 128, 129}) {
+  for (int len : {0, 1, 3, 4, 7, 8, 9, 15, 16, 17, 128, 129}) {
     INFO("length " << len);
     CHECK(q::squared_distance(a16, b16, len) == q::squared_distance_reference(a16, b16, len));
   }

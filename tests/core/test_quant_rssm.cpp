@@ -127,6 +127,38 @@ TEST_CASE("GRU gated update: the rounding of h + u (c - h) / 2^15, h' between h 
   }
 }
 
+TEST_CASE("GRU gated update: the build's twin equals the reference bit for bit") {
+  std::printf("GRU update twin on this build: %s\n", q::norm_variant());
+  Pcg32 rng(13);
+  static std::int16_t sig[q::kSiluLutSize], up[q::kSiluLutSize], th[q::kSiluLutSize];
+  static std::int16_t gates[3 * 4 * 40], h[4 * 40], hn[4 * 40], hr[4 * 40];
+  // Blocks around the twins' turns (4 and 8 elements) and their tails.
+  const int block_sizes[] = {1, 3, 4, 7, 8, 9, 16, 17, 32, 40};
+  for (int t = 0; t < 300; ++t) {
+    const int block = block_sizes[t % 10], blocks = 1 + t % 4;
+    // Any table (monotonic or not), and multipliers and shifts over both branches.
+    for (int j = 0; j < q::kSiluLutSize; ++j) {
+      sig[j] = static_cast<std::int16_t>(random_i32(rng, 0, 32767));
+      up[j] = static_cast<std::int16_t>(random_i32(rng, 0, 32767));
+      th[j] = static_cast<std::int16_t>(random_i32(rng, -32767, 32767));
+    }
+    q::GruTables gt;
+    gt.reset = sig;
+    gt.update = up;
+    gt.candidate = th;
+    gt.reset_multiplier = q::kMinMultiplier + static_cast<std::int32_t>(rng.next() >> 2);
+    gt.reset_shift = random_i32(rng, -24, 3);
+    const int extreme = t % 5 == 1;  // every gate and h at +-32767
+    for (int i = 0; i < 3 * blocks * block; ++i)
+      gates[i] = static_cast<std::int16_t>(extreme ? (rng.bounded(2) ? 32767 : -32767) : random_i32(rng, -32767, 32767));
+    for (int i = 0; i < blocks * block; ++i)
+      h[i] = static_cast<std::int16_t>(extreme ? (rng.bounded(2) ? 32767 : -32767) : random_i32(rng, -32767, 32767));
+    q::gru_update(gates, blocks, block, h, gt, hn);
+    q::gru_update_reference(gates, blocks, block, h, gt, hr);
+    for (int i = 0; i < blocks * block; ++i) REQUIRE(hn[i] == hr[i]);
+  }
+}
+
 TEST_CASE("int8 RSSM file: parses, binds, and refuses the other model types") {
   const std::size_t n = make_model();
   REQUIRE(n > 0);

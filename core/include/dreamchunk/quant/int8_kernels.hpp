@@ -81,7 +81,8 @@ inline std::int32_t tanh_lut(std::int32_t t, const std::int16_t* lut) { return s
 //   u  = sigmoid_lut(g_u)                                       (Q15; the "- 1" is in the bias)
 //   h' = h + RoundingDivideByPOT(u (c - h), 15)                 (ties away from zero)
 // |u (c - h)| <= 32767 x 65534 < 2^31, and h' lies between h and c: no clamp is needed.
-// Elementwise and a small share of the work: reference only, no optimised twin.
+// gru_update() may run an optimised twin (AVX2, NEON, Cortex-M7), gru_update_reference()
+// is the plain loop it must equal.
 struct GruTables {
   const std::int16_t* reset = nullptr;   // sigmoid
   const std::int16_t* candidate = nullptr;  // tanh
@@ -89,12 +90,15 @@ struct GruTables {
   std::int32_t reset_multiplier = 0;
   std::int32_t reset_shift = 0;
 };
+void gru_update(const std::int16_t* gates, int blocks, int block, const std::int16_t* h, const GruTables& t,
+                std::int16_t* h_next);
 void gru_update_reference(const std::int16_t* gates, int blocks, int block, const std::int16_t* h,
                           const GruTables& t, std::int16_t* h_next);
 
 // In place, per row: h (int16 domain, |h| <= 32767) -> RMSNorm -> x gamma -> SiLU
 // (activation range). rms_norm_silu() may run an optimised twin (x86-64: AVX2 where the
-// CPU has it); rms_norm_silu_reference() is the plain loop it must equal bit for bit.
+// CPU has it; aarch64: NEON; Cortex-M7: the DSP extension); rms_norm_silu_reference() is
+// the plain loop it must equal bit for bit.
 void rms_norm_silu(std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
                    const NormParams& p, const std::int16_t* lut);
 void rms_norm_silu_reference(std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
@@ -110,7 +114,8 @@ void layer_norm_reference(const std::int16_t* X, int ldx, int n, int dim, const 
                           const std::int32_t* beta, const NormParams& p, std::int8_t* Y, int ldy);
 void layer_norm_reference(const std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
                           const std::int32_t* beta, const NormParams& p, std::int16_t* Y, int ldy);
-// The name of the norms' twin on this build ("reference", "avx2").
+// The name of the twin of the norms and the elementwise kernels below on this build
+// ("reference", "avx2", "neon", "m7-dsp").
 const char* norm_variant();
 
 // The predictor's residual: y[i] = clamp(y[i] + MBQM(z[i], m, shift), -32767, 32767) for
@@ -124,7 +129,7 @@ void add_requantized_reference(std::int16_t* y, const std::int16_t* z, int dim, 
 // and z summed in int32 at a step 2^kWideResidualShift finer than p's:
 // r[i] = clamp(p[i] 2^kWideResidualShift + MBQM(z[i], m, shift), +-kWideResidualMax), then
 // a LayerNorm of the int32 rows (|x| <= kWideResidualMax, dim <= kWideResidualMaxDim keep
-// its int64 sums exact). Twins as the norms (AVX2); *_reference is the plain loop.
+// its int64 sums exact). Twins as the norms; *_reference is the plain loop.
 constexpr int kWideResidualShift = 2;
 constexpr std::int32_t kWideResidualMax = 1 << 18;
 constexpr int kWideResidualMaxDim = 256;
@@ -145,14 +150,14 @@ void layer_norm_wide_reference(const std::int32_t* X, int ldx, int n, int dim, c
 void layer_norm_wide_reference(const std::int32_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
                                const std::int32_t* beta, const NormParams& p, std::int16_t* Y, int ldy);
 
-// Exact squared Euclidean distance and dot product of two int8 vectors (dim <= 65536),
+// Exact squared Euclidean distance and dot product of two int8 vectors (dim <= 32768),
 // and of two int16 vectors in int64 (dim <= 2^32).
 std::int32_t squared_distance(const std::int8_t* a, const std::int8_t* b, int dim);
 std::int32_t dot(const std::int8_t* a, const std::int8_t* b, int dim);
 std::int64_t squared_distance(const std::int16_t* a, const std::int16_t* b, int dim);
 std::int64_t dot(const std::int16_t* a, const std::int16_t* b, int dim);
-// The plain loop the int16 squared_distance() (x86-64: an AVX2 twin where the CPU has it)
-// must equal.
+// The plain loops squared_distance() (twins as the norms) must equal.
+std::int32_t squared_distance_reference(const std::int8_t* a, const std::int8_t* b, int dim);
 std::int64_t squared_distance_reference(const std::int16_t* a, const std::int16_t* b, int dim);
 
 }  // namespace q
