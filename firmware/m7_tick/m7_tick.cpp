@@ -137,7 +137,7 @@ int main() {
     const std::uint32_t norm = (timer_now() - s0) * kInstructionsPerCount;
     const long pred1_macs = static_cast<long>(pred1.out) * pred1.in * c.candidates;
     std::printf("pred.w1 (%d x %d) for N = %d: linear %lu instructions (%.2f per MAC), RMSNorm + SiLU %lu (%.1f per element)\n",
-                pred1.out, pred1.in, c.candidates, static_cast<unsigned long>(lin), static_cast<double>(lin) / static_cast<double>(macs),
+                pred1.out, pred1.in, c.candidates, static_cast<unsigned long>(lin), static_cast<double>(lin) / static_cast<double>(pred1_macs),
                 static_cast<unsigned long>(norm), static_cast<double>(norm) / (pred1.out * c.candidates));
   }
   std::printf("stack high-water mark: %lu B; heap in use (newlib stdio): %lu B\n", static_cast<unsigned long>(stack_used()),
