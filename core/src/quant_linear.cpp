@@ -548,6 +548,16 @@ __attribute__((target("avx2"))) inline void requantize_row_avx2(const std::int32
 
 // Outputs o .. o + 3 of R (1 or 2) input rows: each widened weight vector serves the R
 // rows (R = 2: 8 accumulators, 4 weight and 2 activation vectors, 14 of the 16 registers).
+// a += v. With one row (R = 1) the empty asm keeps the sum in a's register: without it
+// GCC 12 renames the four accumulators each turn and copies them back (four VMOVDQA in a
+// 20-instruction loop); with two rows the tie has the opposite effect (eight VMOVDQA), so
+// it is left to the compiler there. Checked in the object code (objdump).
+template <int R>
+__attribute__((target("avx2"))) inline void add_into(__m256i& a, __m256i v) {
+  a = _mm256_add_epi32(a, v);
+  if (R == 1) __asm__("" : "+x"(a));
+}
+
 template <int R>
 __attribute__((target("avx2"))) inline void tile4_avx2(const std::int8_t* w0, int in, int tail,
                                                       const std::int16_t* const* x, std::int32_t* const* sums, int o) {
@@ -562,16 +572,16 @@ __attribute__((target("avx2"))) inline void tile4_avx2(const std::int8_t* w0, in
     const __m256i v2 = _mm256_cvtepi8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(w + 2 * in)));
     const __m256i v3 = _mm256_cvtepi8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(w + 3 * in)));
     const __m256i x0 = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(x[0] + i));
-    a00 = _mm256_add_epi32(a00, _mm256_madd_epi16(v0, x0));
-    a01 = _mm256_add_epi32(a01, _mm256_madd_epi16(v1, x0));
-    a02 = _mm256_add_epi32(a02, _mm256_madd_epi16(v2, x0));
-    a03 = _mm256_add_epi32(a03, _mm256_madd_epi16(v3, x0));
+    add_into<R>(a00, _mm256_madd_epi16(v0, x0));
+    add_into<R>(a01, _mm256_madd_epi16(v1, x0));
+    add_into<R>(a02, _mm256_madd_epi16(v2, x0));
+    add_into<R>(a03, _mm256_madd_epi16(v3, x0));
     if (R == 2) {
       const __m256i x1 = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(x[R - 1] + i));
-      a10 = _mm256_add_epi32(a10, _mm256_madd_epi16(v0, x1));
-      a11 = _mm256_add_epi32(a11, _mm256_madd_epi16(v1, x1));
-      a12 = _mm256_add_epi32(a12, _mm256_madd_epi16(v2, x1));
-      a13 = _mm256_add_epi32(a13, _mm256_madd_epi16(v3, x1));
+      add_into<R>(a10, _mm256_madd_epi16(v0, x1));
+      add_into<R>(a11, _mm256_madd_epi16(v1, x1));
+      add_into<R>(a12, _mm256_madd_epi16(v2, x1));
+      add_into<R>(a13, _mm256_madd_epi16(v3, x1));
     }
   }
   const __m256i a[2][4] = {{a00, a01, a02, a03}, {a10, a11, a12, a13}};
@@ -582,12 +592,14 @@ __attribute__((target("avx2"))) inline void tile4_avx2(const std::int8_t* w0, in
     const __m128i sum = _mm_add_epi32(_mm256_castsi256_si128(h), _mm256_extracti128_si256(h, 1));
     alignas(16) std::int32_t acc[4];
     _mm_store_si128(reinterpret_cast<__m128i*>(acc), sum);
-    for (int k = 0; k < 4; ++k) {
-      const std::int8_t* w = w0 + static_cast<long>(k) * in;
-      std::int32_t t = acc[k];
-      for (int i = tail; i < in; ++i) t += w[i] * x[r][i];
-      sums[r][o + k] = t;
-    }
+    _mm_storeu_si128(reinterpret_cast<__m128i*>(sums[r] + o), sum);
+    if (tail < in)  // the 6- and 13-wide input layers; every other shipped layer is whole
+      for (int k = 0; k < 4; ++k) {
+        const std::int8_t* w = w0 + static_cast<long>(k) * in;
+        std::int32_t t = acc[k];
+        for (int i = tail; i < in; ++i) t += w[i] * x[r][i];
+        sums[r][o + k] = t;
+      }
   }
 }
 
