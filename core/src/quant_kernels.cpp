@@ -169,63 +169,102 @@ DC_Q_AVX2 inline __m256i srdhm8(__m256i a, std::int32_t m) {
   return _mm256_blend_epi32(even, odd, 0xAA);
 }
 
-DC_Q_AVX2 inline __m256i rounding_divide_by_pot8(__m256i x, int exponent) {
+// The per-call constants of the lane-wise routines, prepared once per row or call (as
+// locals the compiler keeps them in registers; read through the NormParams reference in
+// the element loop, every 128-bit store of an output may alias them, so each would be
+// loaded and broadcast again every turn).
+struct Pot8 {  // rounding_divide_by_pot by a fixed exponent
+  __m256i mask, half;
+  __m128i count;
+};
+DC_Q_AVX2 inline Pot8 pot8(int exponent) {
   const std::int32_t mask = static_cast<std::int32_t>((std::uint32_t{1} << exponent) - 1u);
-  const __m256i remainder = _mm256_and_si256(x, _mm256_set1_epi32(mask));
+  return {_mm256_set1_epi32(mask), _mm256_set1_epi32(mask >> 1), _mm_cvtsi32_si128(exponent)};
+}
+DC_Q_AVX2 inline __m256i rounding_divide_by_pot8(__m256i x, const Pot8& c) {
+  const __m256i remainder = _mm256_and_si256(x, c.mask);
   // threshold = mask / 2 + (x < 0): cmpgt gives -1 where x < 0.
-  const __m256i threshold = _mm256_sub_epi32(_mm256_set1_epi32(mask >> 1), _mm256_cmpgt_epi32(_mm256_setzero_si256(), x));
-  const __m256i shifted = _mm256_sra_epi32(x, _mm_cvtsi32_si128(exponent));
-  return _mm256_sub_epi32(shifted, _mm256_cmpgt_epi32(remainder, threshold));
+  const __m256i threshold = _mm256_sub_epi32(c.half, _mm256_cmpgt_epi32(_mm256_setzero_si256(), x));
+  return _mm256_sub_epi32(_mm256_sra_epi32(x, c.count), _mm256_cmpgt_epi32(remainder, threshold));
 }
 
 // multiply_by_quantized_multiplier on eight lanes, one (M, shift) for all.
-DC_Q_AVX2 inline __m256i mbqm8(__m256i x, std::int32_t m, int shift) {
-  if (shift > 0) {
-    const std::int32_t limit = INT32_MAX >> shift;
-    const __m256i over = _mm256_cmpgt_epi32(x, _mm256_set1_epi32(limit));
-    const __m256i under = _mm256_cmpgt_epi32(_mm256_set1_epi32(-limit - 1), x);
-    __m256i v = _mm256_sll_epi32(x, _mm_cvtsi32_si128(shift));
-    v = _mm256_blendv_epi8(v, _mm256_set1_epi32(INT32_MAX), over);
-    v = _mm256_blendv_epi8(v, _mm256_set1_epi32(INT32_MIN), under);
-    return srdhm8(v, m);
+struct Mbqm8 {
+  std::int32_t m;
+  bool left;                 // shift > 0: a saturating left shift first
+  __m256i over, under;       // its bounds, INT32_MAX >> shift and its negative - 1
+  __m128i count;             // shift
+  Pot8 right;                // shift <= 0: the rounding division by 2^-shift
+};
+DC_Q_AVX2 inline Mbqm8 mbqm8_prepare(std::int32_t m, int shift) {
+  const std::int32_t limit = shift > 0 ? INT32_MAX >> shift : 0;
+  return {m, shift > 0, _mm256_set1_epi32(limit), _mm256_set1_epi32(-limit - 1),
+          _mm_cvtsi32_si128(shift > 0 ? shift : 0), pot8(shift > 0 ? 0 : -shift)};
+}
+DC_Q_AVX2 inline __m256i mbqm8(__m256i x, const Mbqm8& c) {
+  if (c.left) {
+    __m256i v = _mm256_sll_epi32(x, c.count);
+    v = _mm256_blendv_epi8(v, _mm256_set1_epi32(INT32_MAX), _mm256_cmpgt_epi32(x, c.over));
+    v = _mm256_blendv_epi8(v, _mm256_set1_epi32(INT32_MIN), _mm256_cmpgt_epi32(c.under, x));
+    return srdhm8(v, c.m);
   }
-  return rounding_divide_by_pot8(srdhm8(x, m), -shift);
+  return rounding_divide_by_pot8(srdhm8(x, c.m), c.right);
 }
 
 DC_Q_AVX2 inline __m256i clamp8(__m256i x, std::int32_t lo, std::int32_t hi) {
   return _mm256_min_epi32(_mm256_max_epi32(x, _mm256_set1_epi32(lo)), _mm256_set1_epi32(hi));
 }
+DC_Q_AVX2 inline __m256i clamp8(__m256i x, __m256i lo, __m256i hi) {
+  return _mm256_min_epi32(_mm256_max_epi32(x, lo), hi);
+}
 
-DC_Q_AVX2 inline __m256i silu_lut8(__m256i t, const std::int16_t* lut, std::int32_t frac_bits, std::int32_t out_max) {
-  const __m256i u = _mm256_add_epi32(clamp8(t, -32768, 32767), _mm256_set1_epi32(32768));
+// silu_lut on eight lanes (the SiLU, sigmoid and tanh tables).
+struct Lut8 {
+  const std::int16_t* lut;
+  Pot8 round;  // by 2^(8 + frac_bits)
+  __m256i lo, hi;  // -out_max, out_max
+  __m256i in_lo, in_hi, offset;  // the input's int16 clamp and the table's origin
+};
+DC_Q_AVX2 inline Lut8 lut8(const std::int16_t* lut, std::int32_t frac_bits, std::int32_t out_max) {
+  return {lut, pot8(8 + frac_bits), _mm256_set1_epi32(-out_max), _mm256_set1_epi32(out_max),
+          _mm256_set1_epi32(-32768), _mm256_set1_epi32(32767), _mm256_set1_epi32(32768)};
+}
+DC_Q_AVX2 inline __m256i silu_lut8(__m256i t, const Lut8& c) {
+  const __m256i u = _mm256_add_epi32(clamp8(t, c.in_lo, c.in_hi), c.offset);
   const __m256i i = _mm256_srli_epi32(u, 8);
   const __m256i f = _mm256_and_si256(u, _mm256_set1_epi32(255));
   // i <= 255: the 32-bit read at lut + i stays inside the 257 entries.
-  const __m256i pair = _mm256_i32gather_epi32(reinterpret_cast<const int*>(lut), i, 2);
+  const __m256i pair = _mm256_i32gather_epi32(reinterpret_cast<const int*>(c.lut), i, 2);
   const __m256i lo = _mm256_srai_epi32(_mm256_slli_epi32(pair, 16), 16);
   const __m256i hi = _mm256_srai_epi32(pair, 16);
   const __m256i v = _mm256_add_epi32(_mm256_slli_epi32(lo, 8), _mm256_mullo_epi32(_mm256_sub_epi32(hi, lo), f));
-  return clamp8(rounding_divide_by_pot8(v, 8 + frac_bits), -out_max, out_max);
+  return clamp8(rounding_divide_by_pot8(v, c.round), c.lo, c.hi);
 }
 
-// normalised_times_gamma on eight lanes. Q15: the 64-bit products of the even and the odd
-// lanes rounded by rounding_narrow_i64(., 4); the results fit int32 (|n| <= 65535 x 16,
-// |gamma| <= 32767), so the low half of a logical 64-bit shift holds the arithmetic one.
-DC_Q_AVX2 inline __m256i narrow4_i64(__m256i v) {
-  const __m256i neg = _mm256_cmpgt_epi64(_mm256_setzero_si256(), v);  // -1 where v < 0
-  const __m256i threshold = _mm256_sub_epi64(_mm256_set1_epi64x(7), neg);
-  const __m256i remainder = _mm256_and_si256(v, _mm256_set1_epi64x(15));
-  return _mm256_sub_epi64(_mm256_srli_epi64(v, 4), _mm256_cmpgt_epi64(remainder, threshold));
-}
+// normalised_times_gamma on eight lanes. Q15: rounding_narrow_i64(n gamma, 4) without
+// 64-bit lanes. With n = 16 n_h + n_l (n_h = n >> 4, n_l = n & 15) the product is
+// T = 16 n_h gamma + q, q = n_l gamma, so floor(T / 16) = n_h gamma + floor(q / 16) and
+// T mod 16 = q mod 16; ties go away from zero by T's sign, which is that of n gamma: the
+// sign bit of n ^ gamma (where n or gamma is 0, T = q = 0 and no rounding happens). Every
+// term fits int32: |n_h gamma| <= 65535 x 32767 < 2^31, |q| < 2^19.
 template <int kFracBits>  // a template parameter: no branch in the element loops
-DC_Q_AVX2 inline __m256i normalised_times_gamma8(__m256i x, const QuantizedMultiplier& r, __m256i gamma) {
+DC_Q_AVX2 inline Mbqm8 normalise8_prepare(const QuantizedMultiplier& r) {
+  return mbqm8_prepare(r.multiplier, r.shift + kFracBits);
+}
+template <int kFracBits>
+DC_Q_AVX2 inline __m256i normalised_times_gamma8(__m256i x, const Mbqm8& r, __m256i gamma) {
   if (kFracBits == kNormFracBits)
-    return _mm256_mullo_epi32(clamp8(mbqm8(x, r.multiplier, r.shift + kNormFracBits), -65535, 65535), gamma);
+    return _mm256_mullo_epi32(clamp8(mbqm8(x, r), -65535, 65535), gamma);
   constexpr int kExtra = kNormFracBitsFine - kNormFracBits;
-  const __m256i n = clamp8(mbqm8(x, r.multiplier, r.shift + kNormFracBitsFine), -(65535 << kExtra), 65535 << kExtra);
-  const __m256i even = narrow4_i64(_mm256_mul_epi32(n, gamma));
-  const __m256i odd = narrow4_i64(_mm256_mul_epi32(_mm256_srli_epi64(n, 32), _mm256_srli_epi64(gamma, 32)));
-  return _mm256_blend_epi32(even, _mm256_slli_epi64(odd, 32), 0xAA);
+  static_assert(kExtra == 4, "the narrowing below divides by 16");
+  const __m256i n = clamp8(mbqm8(x, r), -(65535 << kExtra), 65535 << kExtra);
+  const __m256i fifteen = _mm256_set1_epi32(15);
+  const __m256i high = _mm256_mullo_epi32(_mm256_srai_epi32(n, 4), gamma);
+  const __m256i q = _mm256_mullo_epi32(_mm256_and_si256(n, fifteen), gamma);
+  // threshold 7 + (T < 0): the sign mask of n ^ gamma is -1 where T < 0.
+  const __m256i threshold = _mm256_sub_epi32(_mm256_set1_epi32(7), _mm256_srai_epi32(_mm256_xor_si256(n, gamma), 31));
+  const __m256i up = _mm256_cmpgt_epi32(_mm256_and_si256(q, fifteen), threshold);  // -1 where rounded up
+  return _mm256_sub_epi32(_mm256_add_epi32(high, _mm256_srai_epi32(q, 4)), up);
 }
 
 DC_Q_AVX2 inline __m256i load8_i16(const std::int16_t* p) {
@@ -263,16 +302,18 @@ template <int kFracBits>
 DC_Q_AVX2 void rms_norm_silu_avx2(std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma,
                                   const NormParams& p, const std::int16_t* lut) {
   const int end = dim / 8 * 8;
+  const Mbqm8 to_t = mbqm8_prepare(p.gamma_multiplier, p.gamma_shift);
+  const Lut8 silu = lut8(lut, p.lut_frac_bits, p.out_max);
   for (int r = 0; r < n; ++r) {
     std::int16_t* x = X + static_cast<long>(r) * ldx;
     int i0 = 0;
     std::int64_t ss = sum_squares(x, dim, &i0);
     for (int i = i0; i < dim; ++i) ss += static_cast<std::int32_t>(x[i]) * x[i];
     const QuantizedMultiplier inv = reciprocal_sqrt(ss / dim + p.eps);
+    const Mbqm8 norm = normalise8_prepare<kFracBits>(inv);
     for (int i = 0; i < end; i += 8) {
-      const __m256i ng = normalised_times_gamma8<kFracBits>(load8_i16(x + i), inv, load8_i16(gamma + i));
-      const __m256i t = mbqm8(ng, p.gamma_multiplier, p.gamma_shift);
-      store8_i16(x + i, silu_lut8(t, lut, p.lut_frac_bits, p.out_max));
+      const __m256i ng = normalised_times_gamma8<kFracBits>(load8_i16(x + i), norm, load8_i16(gamma + i));
+      store8_i16(x + i, silu_lut8(mbqm8(ng, to_t), silu));
     }
     for (int i = end; i < dim; ++i) {
       const std::int32_t ng = normalised_times_gamma(x[i], inv, gamma[i], p.norm_frac_bits);
@@ -294,6 +335,8 @@ DC_Q_AVX2 void layer_norm_avx2(const In* X, int ldx, int n, int dim, const std::
                                const std::int32_t* beta, const NormParams& p, Out* Y, int ldy,
                                std::int32_t out_max) {
   const int end = dim / 8 * 8;
+  const Mbqm8 to_out = mbqm8_prepare(p.gamma_multiplier, p.gamma_shift);
+  const __m256i maxv = _mm256_set1_epi32(out_max), minv = _mm256_set1_epi32(-out_max);
   for (int r = 0; r < n; ++r) {
     const In* x = X + static_cast<long>(r) * ldx;
     Out* y = Y + static_cast<long>(r) * ldy;
@@ -316,18 +359,18 @@ DC_Q_AVX2 void layer_norm_avx2(const In* X, int ldx, int n, int dim, const std::
       ss += d * d;
     }
     const QuantizedMultiplier inv = reciprocal_sqrt(ss / dim + p.eps);
-    const __m256i maxv = _mm256_set1_epi32(out_max), minv = _mm256_set1_epi32(-out_max);
+    const Mbqm8 norm = normalise8_prepare<kFracBits>(inv);
     for (int i = 0; i < end; i += 8) {
       const __m256i d = _mm256_sub_epi32(_mm256_mullo_epi32(load8_in(x + i), dimv), sumv);
-      const __m256i ng = normalised_times_gamma8<kFracBits>(d, inv, load8_i16(gamma + i));
-      const __m256i v = mbqm8(ng, p.gamma_multiplier, p.gamma_shift);
+      const __m256i ng = normalised_times_gamma8<kFracBits>(d, norm, load8_i16(gamma + i));
+      const __m256i v = mbqm8(ng, to_out);
       const __m256i b = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(beta + i));
       // saturate_i32(v + b) then clamp: where the 32-bit sum wraps (v and b of one sign,
       // the sum of the other) the true sum is beyond int32, so the clamp's bound of v's sign.
       const __m256i s = _mm256_add_epi32(v, b);
       const __m256i wrapped = _mm256_andnot_si256(_mm256_xor_si256(v, b), _mm256_xor_si256(s, v));
       const __m256i bound = _mm256_blendv_epi8(maxv, minv, _mm256_srai_epi32(v, 31));  // sign of v selects
-      store8(y + i, _mm256_blendv_epi8(clamp8(s, -out_max, out_max), bound, _mm256_srai_epi32(wrapped, 31)));
+      store8(y + i, _mm256_blendv_epi8(clamp8(s, minv, maxv), bound, _mm256_srai_epi32(wrapped, 31)));
     }
     for (int i = end; i < dim; ++i) {
       const std::int32_t ng = normalised_times_gamma(x[i] * dim - sum, inv, gamma[i], p.norm_frac_bits);
@@ -343,18 +386,20 @@ DC_Q_AVX2 void layer_norm_avx2(const In* X, int ldx, int n, int dim, const std::
 DC_Q_AVX2 void gru_update_avx2(const std::int16_t* gates, int blocks, int block, const std::int16_t* h,
                                const GruTables& t, std::int16_t* h_next) {
   const int end = block / 8 * 8;
+  const Lut8 reset = lut8(t.reset, 0, 32767), candidate = lut8(t.candidate, 0, 32767), update = lut8(t.update, 0, 32767);
+  const Mbqm8 to_rc = mbqm8_prepare(t.reset_multiplier, t.reset_shift);
+  const Pot8 q15 = pot8(15);
   for (int g = 0; g < blocks; ++g) {
     const std::int16_t* gr = gates + 3 * block * g;
     const std::int16_t* hg = h + g * block;
     std::int16_t* out = h_next + g * block;
     for (int j = 0; j < end; j += 8) {
-      const __m256i r = silu_lut8(load8_i16(gr + j), t.reset, 0, 32767);
-      const __m256i rc = clamp8(mbqm8(_mm256_mullo_epi32(r, load8_i16(gr + block + j)), t.reset_multiplier, t.reset_shift),
-                                -32767, 32767);
-      const __m256i c = silu_lut8(rc, t.candidate, 0, 32767);
-      const __m256i u = silu_lut8(load8_i16(gr + 2 * block + j), t.update, 0, 32767);
+      const __m256i r = silu_lut8(load8_i16(gr + j), reset);
+      const __m256i rc = clamp8(mbqm8(_mm256_mullo_epi32(r, load8_i16(gr + block + j)), to_rc), -32767, 32767);
+      const __m256i c = silu_lut8(rc, candidate);
+      const __m256i u = silu_lut8(load8_i16(gr + 2 * block + j), update);
       const __m256i hv = load8_i16(hg + j);
-      store8_i16(out + j, _mm256_add_epi32(hv, rounding_divide_by_pot8(_mm256_mullo_epi32(u, _mm256_sub_epi32(c, hv)), 15)));
+      store8_i16(out + j, _mm256_add_epi32(hv, rounding_divide_by_pot8(_mm256_mullo_epi32(u, _mm256_sub_epi32(c, hv)), q15)));
     }
     for (int j = end; j < block; ++j) out[j] = gru_element(gr, block, j, hg[j], t);
   }
@@ -369,8 +414,9 @@ DC_Q_AVX2 inline __m256i load8(const std::int16_t* p) { return load8_i16(p); }
 template <class Z>
 DC_Q_AVX2 void add_requantized_avx2(std::int16_t* y, const Z* z, int dim, std::int32_t m, std::int32_t shift) {
   const int end = dim / 8 * 8;
+  const Mbqm8 rq = mbqm8_prepare(m, shift);
   for (int i = 0; i < end; i += 8) {
-    const __m256i v = _mm256_add_epi32(load8_i16(y + i), clamp8(mbqm8(load8(z + i), m, shift), -65535, 65535));
+    const __m256i v = _mm256_add_epi32(load8_i16(y + i), clamp8(mbqm8(load8(z + i), rq), -65535, 65535));
     store8_i16(y + i, clamp8(v, -32767, 32767));
   }
   add_requantized_impl(y + end, z + end, dim - end, m, shift);
@@ -380,8 +426,9 @@ template <class Z>
 DC_Q_AVX2 void add_residual_wide_avx2(const std::int16_t* p, const Z* z, int dim, std::int32_t m, std::int32_t shift,
                                       std::int32_t* r) {
   const int end = dim / 8 * 8;
+  const Mbqm8 rq = mbqm8_prepare(m, shift);
   for (int i = 0; i < end; i += 8) {
-    const __m256i zq = clamp8(mbqm8(load8(z + i), m, shift), -kWideResidualMax, kWideResidualMax);
+    const __m256i zq = clamp8(mbqm8(load8(z + i), rq), -kWideResidualMax, kWideResidualMax);
     const __m256i v = _mm256_add_epi32(_mm256_slli_epi32(load8_i16(p + i), kWideResidualShift), zq);
     _mm256_storeu_si256(reinterpret_cast<__m256i*>(r + i), clamp8(v, -kWideResidualMax, kWideResidualMax));
   }
