@@ -727,14 +727,13 @@ DC_Q_VNNI inline void tile_vnni(const std::int8_t* W, int in, int o, const std::
   }
 #pragma GCC unroll 4
   for (int j = 0; j < R; ++j) {
-    alignas(16) std::int32_t s[4];
-    _mm_store_si128(reinterpret_cast<__m128i*>(s), hsum4(a[j][0], a[j][1], a[j][2], a[j][3]));
+    std::int32_t* s = acc + j * out + o;
+    _mm_storeu_si128(reinterpret_cast<__m128i*>(s), hsum4(a[j][0], a[j][1], a[j][2], a[j][3]));
+    if (tail == in) continue;  // the common case: every shipped layer but the 6- and 13-wide inputs
     const std::int16_t* x = X + static_cast<long>(r + j) * ldx;
     for (int k = 0; k < 4; ++k) {
       const std::int8_t* w = w0 + static_cast<long>(k) * in;
-      std::int32_t t = s[k];
-      for (int i = tail; i < in; ++i) t += w[i] * x[i];
-      acc[j * out + o + k] = t;
+      for (int i = tail; i < in; ++i) s[k] += w[i] * x[i];
     }
   }
 }

@@ -124,9 +124,11 @@ int main() {
               static_cast<unsigned long>(sizeof(Cycle)), static_cast<unsigned long>(2 * sizeof(Cycle::Pool)),
               static_cast<unsigned long>(sizeof(Model)));
   // Where a predictor step goes: its widest hidden layer (pred.w1) alone, as a plain
-  // Linear and with RMSNorm + SiLU, for the N candidates.
-  dc::Int8DenseLayer pred1;
-  if (pred1.bind(view, dc::TensorId::kPredW1, dc::TensorId::kQPredRq1, dc::TensorId::kQPredLut1)) {
+  // Linear and with RMSNorm + SiLU, for the N candidates; the model's own binding, whose
+  // NormParams are the file's (a layer bound alone had none, and the norm's twins hand
+  // such parameters to the reference).
+  const dc::Int8DenseLayer& pred1 = g_model.pred1_layer();
+  {
     static std::int16_t x[Caps::kMaxCandidates * Caps::kMaxWidth], y[Caps::kMaxCandidates * Caps::kMaxWidth];
     for (int i = 0; i < Caps::kMaxCandidates * Caps::kMaxWidth; ++i) x[i] = static_cast<std::int16_t>((i * 37) % 255 - 127);
     std::uint32_t s0 = timer_now();

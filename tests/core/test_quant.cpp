@@ -367,6 +367,33 @@ TEST_CASE("RMSNorm + SiLU and LayerNorm: the build's twins equal the references 
   }
 }
 
+TEST_CASE("RMSNorm + SiLU: the build's twin equals the reference on whole-layer calls") {
+  // A candidate batch of a hidden layer (16 x 256 elements): the Cortex-M7 twin checks
+  // the table's range once per call from 1024 elements on and leaves out the final clamp
+  // where it cannot bite, which the small calls above never reach.
+  Pcg32 rng(81);
+  constexpr int kRows = 16, kDim = 256;
+  static std::int16_t lut[q::kSiluLutSize], x[kRows * kDim], xr[kRows * kDim], g[kDim];
+  for (int t = 0; t < 24; ++t) {
+    const bool wide = t % 2 == 0;
+    // Tables inside the output range (no clamp needed) or beyond it (t % 4 >= 2).
+    const std::int32_t limit = t % 4 >= 2 ? 32767 : (wide ? 32767 : 127 * 128);
+    for (int j = 0; j < q::kSiluLutSize; ++j) lut[j] = static_cast<std::int16_t>(random_i32(rng, -limit, limit));
+    for (int i = 0; i < kRows * kDim; ++i) x[i] = xr[i] = static_cast<std::int16_t>(random_i32(rng, -32767, 32767));
+    for (int i = 0; i < kDim; ++i) g[i] = static_cast<std::int16_t>(random_i32(rng, -32767, 32767));
+    q::NormParams p;
+    p.eps = random_i32(rng, 0, 1000);
+    p.gamma_multiplier = q::kMinMultiplier + static_cast<std::int32_t>(rng.next() >> 2);
+    p.gamma_shift = random_i32(rng, -24, -1);
+    p.lut_frac_bits = wide ? 0 : 7;
+    p.out_max = wide ? 32767 : 127;
+    p.norm_frac_bits = t % 3 == 0 ? q::kNormFracBits : q::kNormFracBitsFine;
+    q::rms_norm_silu(x, kDim, kRows, kDim, g, p, lut);
+    q::rms_norm_silu_reference(xr, kDim, kRows, kDim, g, p, lut);
+    for (int i = 0; i < kRows * kDim; ++i) REQUIRE(x[i] == xr[i]);
+  }
+}
+
 TEST_CASE("wide residual: the build's twins equal the references bit for bit") {
   Pcg32 rng(63);
   const int dims[] = {1, 7, 8, 13, 64, 128, 130};

@@ -146,6 +146,9 @@ class JepaQuantModel {
   int latent_dim() const { return latent_; }
   // Real value of one latent step (for reporting distances; selection never uses it).
   float latent_scale() const { return latent_scale_; }
+  // The predictor's widest hidden layer as bound (weights, requantization, norm and its
+  // NormParams): the Cortex-M7 image times it alone.
+  const Int8DenseLayer& pred1_layer() const { return pred1_; }
 
   // z = e(o): one observation to its integer latent.
   void encode(const float* obs, Latent* z) {
