@@ -518,12 +518,37 @@ std::int64_t squared_distance(const std::int16_t* a, const std::int16_t* b, int 
   return s + squared_distance_reference(a + i, b + i, dim - i);
 }
 
-// The GRU update stays the reference: per element three table lookups and two scalar
-// requantizations with nothing for a dual MAC to do (the shipped models are JEPA; no
-// twin here yet, see the commit message).
+// The GRU's gated update: per element the three tables by silu<16, true> (one word load
+// of the two neighbours, SMUAD; frac_bits 0 and the clamp to +-32767 are exactly the
+// sigmoid's and tanh's), r g_c's requantization by mbqm_bounded (|r g_c| < 2^30, so the
+// SMMLAR form's bound holds for any right shift; shift 0 is (I) alone), the clamp by SSAT, and the rounding of
+// u (c - h) / 2^15 as (R). A left shift, or a multiplier outside the contract, takes the
+// reference.
 void gru_update(const std::int16_t* gates, int blocks, int block, const std::int16_t* h, const GruTables& t,
                 std::int16_t* h_next) {
-  gru_update_reference(gates, blocks, block, h, t, h_next);
+  if (!requant_ok(t.reset_multiplier, t.reset_shift) || t.reset_shift > 0) {
+    gru_update_reference(gates, blocks, block, h, t, h_next);
+    return;
+  }
+  const Requant rq = make_requant(t.reset_multiplier, t.reset_shift);
+  const bool right = t.reset_shift < 0;  // (R) needs e >= 1; shift 0 is (I) alone
+  const std::int16_t* reset = t.reset + 128;
+  const std::int16_t* candidate = t.candidate + 128;
+  const std::int16_t* update = t.update + 128;
+  for (int g = 0; g < blocks; ++g) {
+    const std::int16_t* gr = gates + 3 * block * g;
+    const std::int16_t* hg = h + g * block;
+    std::int16_t* out = h_next + g * block;
+    for (int j = 0; j < block; ++j) {
+      const std::int32_t r = silu<16, true>(gr[j], reset);
+      const std::int32_t a = r * gr[block + j];
+      const std::int32_t rc = clamp_sym<16>(right ? mbqm_bounded<false>(a, rq) : mbqm_bounded<true>(a, rq));
+      const std::int32_t c = silu<16, true>(rc, candidate);
+      const std::int32_t u = silu<16, true>(gr[2 * block + j], update);
+      const std::int32_t v = u * (c - hg[j]);  // |v| < 2^31 (the reference's bound)
+      out[j] = static_cast<std::int16_t>(hg[j] + ((v + (1 << 14) + (v >> 31)) >> 15));
+    }
+  }
 }
 
 }  // namespace twin
