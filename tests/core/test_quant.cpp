@@ -347,8 +347,8 @@ TEST_CASE("RMSNorm + SiLU and LayerNorm: the build's twins equal the references 
     }
     q::NormParams p;
     p.eps = random_i32(rng, 0, 1000);
-    p.gamma_multiplier = q::kMinMultiplier + static_cast<std::int32_t>(rng.next() >> 2);
-    p.gamma_shift = random_i32(rng, -24, 4);  // both branches of the requantization
+    p.gamma_multiplier = test::random_multiplier(rng);
+    p.gamma_shift = random_i32(rng, -31, 4);  // both branches of the requantization, to its end
     p.lut_frac_bits = wide ? 0 : 7;
     p.out_max = wide ? 32767 : 127;
     p.norm_frac_bits = t % 3 == 0 ? q::kNormFracBitsFine : q::kNormFracBits;  // both Q formats in every twin
@@ -383,7 +383,7 @@ TEST_CASE("RMSNorm + SiLU: the build's twin equals the reference on whole-layer 
     for (int i = 0; i < kDim; ++i) g[i] = static_cast<std::int16_t>(random_i32(rng, -32767, 32767));
     q::NormParams p;
     p.eps = random_i32(rng, 0, 1000);
-    p.gamma_multiplier = q::kMinMultiplier + static_cast<std::int32_t>(rng.next() >> 2);
+    p.gamma_multiplier = test::random_multiplier(rng);
     p.gamma_shift = random_i32(rng, -24, -1);
     p.lut_frac_bits = wide ? 0 : 7;
     p.out_max = wide ? 32767 : 127;
@@ -415,8 +415,8 @@ TEST_CASE("wide residual: the build's twins equal the references bit for bit") {
     }
     q::NormParams p;
     p.eps = random_i32(rng, 0, 1000);
-    p.gamma_multiplier = q::kMinMultiplier + static_cast<std::int32_t>(rng.next() >> 2);
-    p.gamma_shift = random_i32(rng, -28, 2);
+    p.gamma_multiplier = test::random_multiplier(rng);
+    p.gamma_shift = random_i32(rng, -31, 2);
     p.norm_frac_bits = t % 2 == 0 ? q::kNormFracBitsFine : q::kNormFracBits;
     q::layer_norm_wide(x, 136, n, dim, g, beta, p, y16, 136);
     q::layer_norm_wide_reference(x, 136, n, dim, g, beta, p, y16r, 136);
@@ -427,8 +427,8 @@ TEST_CASE("wide residual: the build's twins equal the references bit for bit") {
         REQUIRE(y16[row * 136 + i] == y16r[row * 136 + i]);
         REQUIRE(y8[row * 136 + i] == y8r[row * 136 + i]);
       }
-    const std::int32_t m = q::kMinMultiplier + static_cast<std::int32_t>(rng.next() >> 2);
-    const std::int32_t sh = random_i32(rng, -12, 8);  // both branches, and the clamp
+    const std::int32_t m = test::random_multiplier(rng);
+    const std::int32_t sh = random_i32(rng, -31, 8);  // both branches, and the clamp
     q::add_residual_wide(p16, z16, dim, m, sh, r);
     q::add_residual_wide_reference(p16, z16, dim, m, sh, rr);
     for (int i = 0; i < dim; ++i) REQUIRE(r[i] == rr[i]);
@@ -449,8 +449,8 @@ TEST_CASE("the predictor's residual: the build's twin equals the reference") {
       z8[i] = static_cast<std::int8_t>(random_i32(rng, -127, 127));
       z16[i] = static_cast<std::int16_t>(random_i32(rng, -32767, 32767));
     }
-    const std::int32_t m = q::kMinMultiplier + static_cast<std::int32_t>(rng.next() >> 2);
-    const std::int32_t shift = random_i32(rng, -20, 30);  // both branches, saturation included
+    const std::int32_t m = test::random_multiplier(rng);
+    const std::int32_t shift = random_i32(rng, -31, 30);  // both branches, saturation included
     if (t % 2 == 0) {
       q::add_requantized(y, z8, dim, m, shift);
       q::add_requantized_reference(yr, z8, dim, m, shift);
@@ -483,6 +483,9 @@ TEST_CASE("int8 distance and dot are exact") {
     lo8[i] = -127;
   }
   CHECK(q::squared_distance(hi8, lo8, 64) == 64 * 254 * 254);
+  for (int i = 0; i < 64; ++i) lo8[i] = -128;  // the type's end, beyond the latents' +-127
+  CHECK(q::squared_distance(hi8, lo8, 64) == 64 * 255 * 255);
+  CHECK(q::squared_distance(lo8, hi8, 61) == q::squared_distance_reference(lo8, hi8, 61));
   for (int len : {0, 1, 3, 4, 7, 8, 9, 15, 16, 17, 31, 32, 33, 128, 129}) {
     INFO("int8 length " << len);
     CHECK(q::squared_distance(a, b, len) == q::squared_distance_reference(a, b, len));
@@ -510,6 +513,9 @@ TEST_CASE("int8 distance and dot are exact") {
     lo16[i] = -32767;
   }
   CHECK(q::squared_distance(hi16, lo16, 64) == 64 * std::int64_t{65534} * 65534);
+  for (int i = 0; i < 64; ++i) lo16[i] = -32768;
+  CHECK(q::squared_distance(hi16, lo16, 64) == 64 * std::int64_t{65535} * 65535);
+  CHECK(q::squared_distance(lo16, hi16, 61) == q::squared_distance_reference(lo16, hi16, 61));
   CHECK(q::dot(a16, b16, 300) == d16);
 }
 

@@ -146,8 +146,8 @@ TEST_CASE("GRU gated update: the build's twin equals the reference bit for bit")
     gt.reset = sig;
     gt.update = up;
     gt.candidate = th;
-    gt.reset_multiplier = q::kMinMultiplier + static_cast<std::int32_t>(rng.next() >> 2);
-    gt.reset_shift = random_i32(rng, -24, 3);
+    gt.reset_multiplier = test::random_multiplier(rng);
+    gt.reset_shift = random_i32(rng, -31, 3);
     const int extreme = t % 5 == 1;  // every gate and h at +-32767
     for (int i = 0; i < 3 * blocks * block; ++i)
       gates[i] = static_cast<std::int16_t>(extreme ? (rng.bounded(2) ? 32767 : -32767) : random_i32(rng, -32767, 32767));

@@ -21,6 +21,15 @@ inline std::int32_t random_i32(Pcg32& rng, std::int32_t lo, std::int32_t hi) {
   return lo + static_cast<std::int32_t>(rng.bounded(static_cast<std::uint32_t>(hi - lo + 1)));
 }
 
+// A requantization multiplier in [2^30, 2^31): either end an eighth of the time each (2^30
+// makes exact rounding ties), else uniform.
+inline std::int32_t random_multiplier(Pcg32& rng) {
+  const std::uint32_t k = rng.bounded(8);
+  if (k == 0) return std::int32_t{1} << 30;
+  if (k == 1) return INT32_MAX;
+  return (std::int32_t{1} << 30) + static_cast<std::int32_t>(rng.next() >> 2);
+}
+
 inline void put_i32(std::uint8_t* p, std::int32_t v) { std::memcpy(p, &v, 4); }
 
 // A new CRC after an edit, so that the loader reaches the check under test.
