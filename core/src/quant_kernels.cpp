@@ -86,7 +86,7 @@ std::int32_t squared_distance_reference(const std::int8_t* a, const std::int8_t*
   return s;
 }
 
-std::int32_t dot(const std::int8_t* a, const std::int8_t* b, int dim) {
+std::int32_t dot_reference(const std::int8_t* a, const std::int8_t* b, int dim) {
   std::int32_t s = 0;
   for (int i = 0; i < dim; ++i) s += a[i] * b[i];
   return s;
@@ -101,7 +101,7 @@ std::int64_t squared_distance_reference(const std::int16_t* a, const std::int16_
   return s;
 }
 
-std::int64_t dot(const std::int16_t* a, const std::int16_t* b, int dim) {
+std::int64_t dot_reference(const std::int16_t* a, const std::int16_t* b, int dim) {
   std::int64_t s = 0;
   for (int i = 0; i < dim; ++i) s += static_cast<std::int32_t>(a[i]) * b[i];
   return s;
@@ -494,6 +494,36 @@ DC_Q_AVX2 std::int32_t squared_distance_avx2(const std::int8_t* a, const std::in
   return s + squared_distance_reference(a + i, b + i, dim - i);
 }
 
+// The dot products (the cosine matcher): int8 widened to int16 lanes, VPMADDWD pair sums
+// into int32 lanes (|a b| <= 2^14, the reference's int32 bound); int16 in int32 lanes,
+// VPMULDQ of the even and the odd lanes into int64 lanes (exact for -32768 too, where a
+// VPMADDWD pair sum would wrap).
+DC_Q_AVX2 std::int32_t dot_avx2(const std::int8_t* a, const std::int8_t* b, int dim) {
+  __m256i acc = _mm256_setzero_si256();
+  int i = 0;
+  for (; i + 16 <= dim; i += 16)
+    acc = _mm256_add_epi32(acc, _mm256_madd_epi16(
+                                    _mm256_cvtepi8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(a + i))),
+                                    _mm256_cvtepi8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(b + i)))));
+  alignas(32) std::int32_t lanes[8];
+  _mm256_store_si256(reinterpret_cast<__m256i*>(lanes), acc);
+  std::int32_t s = 0;
+  for (std::int32_t v : lanes) s += v;
+  return s + dot_reference(a + i, b + i, dim - i);
+}
+DC_Q_AVX2 std::int64_t dot_avx2(const std::int16_t* a, const std::int16_t* b, int dim) {
+  __m256i acc = _mm256_setzero_si256();
+  int i = 0;
+  for (; i + 8 <= dim; i += 8) {
+    const __m256i x = load8_i16(a + i), y = load8_i16(b + i);
+    acc = _mm256_add_epi64(acc, _mm256_add_epi64(_mm256_mul_epi32(x, y),
+                                                 _mm256_mul_epi32(_mm256_srli_epi64(x, 32), _mm256_srli_epi64(y, 32))));
+  }
+  alignas(32) std::int64_t lanes[4];
+  _mm256_store_si256(reinterpret_cast<__m256i*>(lanes), acc);
+  return lanes[0] + lanes[1] + lanes[2] + lanes[3] + dot_reference(a + i, b + i, dim - i);
+}
+
 }  // namespace
 
 void add_requantized(std::int16_t* y, const std::int8_t* z, int dim, std::int32_t m, std::int32_t shift) {
@@ -514,6 +544,12 @@ std::int64_t squared_distance(const std::int16_t* a, const std::int16_t* b, int 
 }
 std::int32_t squared_distance(const std::int8_t* a, const std::int8_t* b, int dim) {
   return norms_have_avx2() ? squared_distance_avx2(a, b, dim) : squared_distance_reference(a, b, dim);
+}
+std::int32_t dot(const std::int8_t* a, const std::int8_t* b, int dim) {
+  return norms_have_avx2() ? dot_avx2(a, b, dim) : dot_reference(a, b, dim);
+}
+std::int64_t dot(const std::int16_t* a, const std::int16_t* b, int dim) {
+  return norms_have_avx2() ? dot_avx2(a, b, dim) : dot_reference(a, b, dim);
 }
 
 void gru_update(const std::int16_t* gates, int blocks, int block, const std::int16_t* h, const GruTables& t,
@@ -592,6 +628,8 @@ std::int32_t squared_distance(const std::int8_t* a, const std::int8_t* b, int di
 std::int64_t squared_distance(const std::int16_t* a, const std::int16_t* b, int dim) {
   return DC_Q_TWIN(squared_distance)(a, b, dim);
 }
+std::int32_t dot(const std::int8_t* a, const std::int8_t* b, int dim) { return DC_Q_TWIN(dot)(a, b, dim); }
+std::int64_t dot(const std::int16_t* a, const std::int16_t* b, int dim) { return DC_Q_TWIN(dot)(a, b, dim); }
 void add_requantized(std::int16_t* y, const std::int8_t* z, int dim, std::int32_t m, std::int32_t shift) {
   DC_Q_TWIN(add_requantized)(y, z, dim, m, shift);
 }

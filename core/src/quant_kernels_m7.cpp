@@ -518,6 +518,27 @@ std::int64_t squared_distance(const std::int16_t* a, const std::int16_t* b, int 
   return s + squared_distance_reference(a + i, b + i, dim - i);
 }
 
+// The dot products by the dual MACs: int8 as the distance above (SXTB16 of a word and of
+// it rotated by 8, two SMLAD per four elements, the int32 sum as the reference's); int16
+// by SMLALD on packed pairs into the exact int64 sum.
+std::int32_t dot(const std::int8_t* a, const std::int8_t* b, int dim) {
+  std::int32_t s = 0;
+  int i = 0;
+  for (; i + 4 <= dim; i += 4) {
+    const std::uint32_t wa = load_u32(a + i), wb = load_u32(b + i);
+    s = __smlad(__sxtb16(wa), __sxtb16(wb), s);
+    s = __smlad(__sxtb16(ror8(wa)), __sxtb16(ror8(wb)), s);
+  }
+  return s + dot_reference(a + i, b + i, dim - i);
+}
+std::int64_t dot(const std::int16_t* a, const std::int16_t* b, int dim) {
+  std::int64_t s = 0;
+  int i = 0;
+  for (; i + 2 <= dim; i += 2)
+    s = __smlald(static_cast<std::int32_t>(load_u32(a + i)), static_cast<std::int32_t>(load_u32(b + i)), s);
+  return s + dot_reference(a + i, b + i, dim - i);
+}
+
 // The GRU's gated update: per element the three tables by silu<16, true> (one word load
 // of the two neighbours, SMUAD; frac_bits 0 and the clamp to +-32767 are exactly the
 // sigmoid's and tanh's), r g_c's requantization by mbqm_bounded (|r g_c| < 2^30, so the

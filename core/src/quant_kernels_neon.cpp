@@ -399,6 +399,30 @@ std::int64_t squared_distance(const std::int16_t* a, const std::int16_t* b, int 
   return s + squared_distance_reference(a + i, b + i, dim - i);
 }
 
+// The dot products: int8 products (|a b| <= 2^14) by SMULL into int16 lanes, pairs summed
+// into int32 lanes (SADALP), 16 a turn; int16 products by SMULL into int32 lanes (exact:
+// |a b| <= 2^30), pairs into int64 lanes, 8 a turn.
+std::int32_t dot(const std::int8_t* a, const std::int8_t* b, int dim) {
+  int32x4_t acc0 = vdupq_n_s32(0), acc1 = acc0;
+  int i = 0;
+  for (; i + 16 <= dim; i += 16) {
+    const int8x16_t x = vld1q_s8(a + i), y = vld1q_s8(b + i);
+    acc0 = vpadalq_s16(acc0, vmull_s8(vget_low_s8(x), vget_low_s8(y)));
+    acc1 = vpadalq_s16(acc1, vmull_high_s8(x, y));
+  }
+  return vaddvq_s32(vaddq_s32(acc0, acc1)) + dot_reference(a + i, b + i, dim - i);
+}
+std::int64_t dot(const std::int16_t* a, const std::int16_t* b, int dim) {
+  int64x2_t acc0 = vdupq_n_s64(0), acc1 = acc0;
+  int i = 0;
+  for (; i + 8 <= dim; i += 8) {
+    const int16x8_t x = vld1q_s16(a + i), y = vld1q_s16(b + i);
+    acc0 = vpadalq_s32(acc0, vmull_s16(vget_low_s16(x), vget_low_s16(y)));
+    acc1 = vpadalq_s32(acc1, vmull_high_s16(x, y));
+  }
+  return vaddvq_s64(vaddq_s64(acc0, acc1)) + dot_reference(a + i, b + i, dim - i);
+}
+
 // The GRU's gated update eight elements of a block at a time: the three tables by lut8
 // (frac_bits 0, out_max 32767), r g_c by SMULL (|r| <= 32767), the requantized product
 // clamped to +-32767 so int16, u (c - h) in int32 (< 2^31, as the reference's bound, so

@@ -124,6 +124,8 @@ void add_residual_wide(const std::int16_t* p, const std::int16_t* z, int dim, st
                        std::int32_t* r);
 std::int32_t squared_distance(const std::int8_t* a, const std::int8_t* b, int dim);
 std::int64_t squared_distance(const std::int16_t* a, const std::int16_t* b, int dim);
+std::int32_t dot(const std::int8_t* a, const std::int8_t* b, int dim);
+std::int64_t dot(const std::int16_t* a, const std::int16_t* b, int dim);
 void gru_update(const std::int16_t* gates, int blocks, int block, const std::int16_t* h, const GruTables& t,
                 std::int16_t* h_next);
 

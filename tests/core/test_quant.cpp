@@ -517,6 +517,16 @@ TEST_CASE("int8 distance and dot are exact") {
   CHECK(q::squared_distance(hi16, lo16, 64) == 64 * std::int64_t{65535} * 65535);
   CHECK(q::squared_distance(lo16, hi16, 61) == q::squared_distance_reference(lo16, hi16, 61));
   CHECK(q::dot(a16, b16, 300) == d16);
+  CHECK(q::dot_reference(a16, b16, 300) == d16);
+  CHECK(q::dot_reference(a, b, 300) == d);
+  // The build's dot twins on every length around their turns, and at the types' ends.
+  for (int len : {0, 1, 3, 4, 7, 8, 9, 15, 16, 17, 31, 32, 33, 128, 129}) {
+    INFO("dot length " << len);
+    CHECK(q::dot(a, b, len) == q::dot_reference(a, b, len));
+    CHECK(q::dot(a16, b16, len) == q::dot_reference(a16, b16, len));
+  }
+  CHECK(q::dot(lo16, lo16, 64) == 64 * std::int64_t{32768} * 32768);  // lo16 is -32768 here
+  CHECK(q::dot(lo8, lo8, 64) == 64 * 128 * 128);
 }
 
 TEST_CASE("int8 model file: parses, binds, and refuses the float model types") {

@@ -156,9 +156,11 @@ std::int32_t squared_distance(const std::int8_t* a, const std::int8_t* b, int di
 std::int32_t dot(const std::int8_t* a, const std::int8_t* b, int dim);
 std::int64_t squared_distance(const std::int16_t* a, const std::int16_t* b, int dim);
 std::int64_t dot(const std::int16_t* a, const std::int16_t* b, int dim);
-// The plain loops squared_distance() (twins as the norms) must equal.
+// The plain loops squared_distance() and dot() (twins as the norms) must equal.
 std::int32_t squared_distance_reference(const std::int8_t* a, const std::int8_t* b, int dim);
 std::int64_t squared_distance_reference(const std::int16_t* a, const std::int16_t* b, int dim);
+std::int32_t dot_reference(const std::int8_t* a, const std::int8_t* b, int dim);
+std::int64_t dot_reference(const std::int16_t* a, const std::int16_t* b, int dim);
 
 }  // namespace q
 }  // namespace dc
