@@ -101,6 +101,51 @@ TEST_CASE("fixed point: integer sqrt and reciprocal sqrt") {
     REQUIRE(std::fabs(got * std::sqrt(static_cast<double>(iv)) - 1.0) < 1e-8);
   }
   CHECK(q::reciprocal_sqrt(1).shift == 1);  // 1/sqrt(1) = (2^30 / 2^31) 2^1
+  // The scaling as first written (a loop of u <<= 2, now k from the bit length): the same
+  // multiplier and shift for every v, powers of two and squares and their neighbours
+  // included.
+  const auto loops = [](std::int64_t v) {
+    if (v < 1) v = 1;
+    if (v > (std::int64_t{1} << 60)) v = std::int64_t{1} << 60;
+    auto u = static_cast<std::uint64_t>(v);
+    int k = 0;
+    for (; u < (std::uint64_t{1} << 60); ++k) u <<= 2;
+    std::uint64_t root = 0, bit = std::uint64_t{1} << 62;
+    while (bit > u) bit >>= 2;
+    for (; bit != 0; bit >>= 2) {
+      if (u >= root + bit) {
+        u -= root + bit;
+        root = (root >> 1) + bit;
+      } else {
+        root >>= 1;
+      }
+    }
+    std::uint64_t m = (std::uint64_t{1} << 61) / root;
+    int shift = k - 30;
+    if (m >= (std::uint64_t{1} << 31)) {
+      m >>= 1;
+      ++shift;
+    }
+    return q::QuantizedMultiplier{static_cast<std::int32_t>(m), shift};
+  };
+  static std::int64_t vs[20300];
+  int nv = 0;
+  for (std::int64_t v : {std::int64_t{0}, std::int64_t{1}, std::int64_t{2}, std::int64_t{3}, std::int64_t{4},
+                         (std::int64_t{1} << 60) - 1, std::int64_t{1} << 60, (std::int64_t{1} << 60) + 1, INT64_MAX})
+    vs[nv++] = v;
+  for (int b = 0; b < 62; ++b)
+    for (std::int64_t d : {-1, 0, 1}) vs[nv++] = (std::int64_t{1} << b) + d;
+  for (std::int64_t r : {std::int64_t{3}, std::int64_t{1000}, std::int64_t{46341}, std::int64_t{3037000499}})
+    for (std::int64_t d : {-1, 0, 1}) vs[nv++] = r * r + d;
+  for (int t = 0; t < 20000; ++t)
+    vs[nv++] = static_cast<std::int64_t>(((static_cast<std::uint64_t>(rng.next()) << 32) | rng.next()) >> (t % 63 + 1));
+  for (int j = 0; j < nv; ++j) {
+    const std::int64_t v = vs[j];
+    INFO("v = " << v);
+    const q::QuantizedMultiplier a = q::reciprocal_sqrt(v), b = loops(v);
+    REQUIRE(a.multiplier == b.multiplier);
+    REQUIRE(a.shift == b.shift);
+  }
 }
 
 // Runs one shape through the build's twin, the reference and (x86-64) the SSE2 and AVX2

@@ -149,11 +149,10 @@ inline QuantizedMultiplier reciprocal_sqrt(std::int64_t v) {
   if (v < 1) v = 1;
   if (v > (std::int64_t{1} << 60)) v = std::int64_t{1} << 60;
   auto u = static_cast<std::uint64_t>(v);
-  int k = 0;
-  while (u < (std::uint64_t{1} << 60)) {
-    u <<= 2;
-    ++k;
-  }
+  // The least k with u 4^k >= 2^60, from u's bit length b: b + 2k >= 61.
+  const int bits = 64 - __builtin_clzll(u);
+  const int k = bits >= 61 ? 0 : (62 - bits) / 2;
+  u <<= 2 * k;
   const std::uint64_t s = isqrt_u64(u);
   std::uint64_t m = (std::uint64_t{1} << 61) / s;
   int shift = k - 30;
