@@ -546,8 +546,6 @@ __attribute__((target("avx2"))) inline void requantize_row_avx2(const std::int32
                                                                 const std::int32_t* rq, int out, std::int16_t* y,
                                                                 std::int32_t lo, std::int32_t hi);
 
-// Outputs o .. o + 3 of R (1 or 2) input rows: each widened weight vector serves the R
-// rows (R = 2: 8 accumulators, 4 weight and 2 activation vectors, 14 of the 16 registers).
 // a += v. With one row (R = 1) the empty asm keeps the sum in a's register: without it
 // GCC 12 renames the four accumulators each turn and copies them back (four VMOVDQA in a
 // 20-instruction loop); with two rows the tie has the opposite effect (eight VMOVDQA), so
@@ -558,6 +556,8 @@ __attribute__((target("avx2"))) inline void add_into(__m256i& a, __m256i v) {
   if (R == 1) __asm__("" : "+x"(a));
 }
 
+// Outputs o .. o + 3 of R (1 or 2) input rows: each widened weight vector serves the R
+// rows (R = 2: 8 accumulators, 4 weight and 2 activation vectors, 14 of the 16 registers).
 template <int R>
 __attribute__((target("avx2"))) inline void tile4_avx2(const std::int8_t* w0, int in, int tail,
                                                       const std::int16_t* const* x, std::int32_t* const* sums, int o) {
@@ -593,7 +593,7 @@ __attribute__((target("avx2"))) inline void tile4_avx2(const std::int8_t* w0, in
     alignas(16) std::int32_t acc[4];
     _mm_store_si128(reinterpret_cast<__m128i*>(acc), sum);
     _mm_storeu_si128(reinterpret_cast<__m128i*>(sums[r] + o), sum);
-    if (tail < in)  // the 6- and 13-wide input layers; every other shipped layer is whole
+    if (tail < in)  // the all-int8 model's 6- and 13-wide input layers; every other layer is whole
       for (int k = 0; k < 4; ++k) {
         const std::int8_t* w = w0 + static_cast<long>(k) * in;
         std::int32_t t = acc[k];
@@ -729,7 +729,7 @@ DC_Q_VNNI inline void tile_vnni(const std::int8_t* W, int in, int o, const std::
   for (int j = 0; j < R; ++j) {
     std::int32_t* s = acc + j * out + o;
     _mm_storeu_si128(reinterpret_cast<__m128i*>(s), hsum4(a[j][0], a[j][1], a[j][2], a[j][3]));
-    if (tail == in) continue;  // the common case: every shipped layer but the 6- and 13-wide inputs
+    if (tail == in) continue;  // every layer but the all-int8 model's 6- and 13-wide inputs
     const std::int16_t* x = X + static_cast<long>(r + j) * ldx;
     for (int k = 0; k < 4; ++k) {
       const std::int8_t* w = w0 + static_cast<long>(k) * in;

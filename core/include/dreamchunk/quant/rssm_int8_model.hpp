@@ -138,7 +138,7 @@ class RssmQuantModel {
       gate_w_.apply_rows(g * 3 * block_, 3 * block_, b_ + g * block_, kW, n, c_ + g * 3 * block_, kW, -32767, 32767);
     for (int r = 0; r < n; ++r)
       q::gru_update(c_ + r * kW, blocks_, block_, s + static_cast<long>(r) * lds, gru_,
-                              s_next + static_cast<long>(r) * ldn);
+                    s_next + static_cast<long>(r) * ldn);
     prior0_.apply_norm_silu(s_next, ldn, n, a_, kW);
     prior1_.apply_norm_silu(a_, kW, n, b_, kW);
     prior2_.apply(b_, kW, n, a_, kW, -32767, 32767);
