@@ -435,22 +435,31 @@ DC_Q_AVX2 void add_residual_wide_avx2(const std::int16_t* p, const Z* z, int dim
   add_residual_wide_impl(p + end, z + end, dim - end, m, shift, r + end);
 }
 
-bool norms_have_avx2() {
-  static const bool has = __builtin_cpu_supports("avx2");
-  return has;
-}
-
 // Every LayerNorm entry (int16 or the wide residual's int32 rows, int8 or int16 out): the
 // AVX2 twin in the file's Q format, else the reference.
 template <class In, class Out>
 void layer_norm_dispatch(const In* X, int ldx, int n, int dim, const std::int16_t* gamma, const std::int32_t* beta,
                          const NormParams& p, Out* Y, int ldy, std::int32_t out_max) {
-  if (!norms_have_avx2())
+  if (!x86::has_avx2())
     layer_norm_impl(X, ldx, n, dim, gamma, beta, p, Y, ldy, out_max);
   else if (p.norm_frac_bits == kNormFracBits)
     layer_norm_avx2<kNormFracBits>(X, ldx, n, dim, gamma, beta, p, Y, ldy, out_max);
   else
     layer_norm_avx2<kNormFracBitsFine>(X, ldx, n, dim, gamma, beta, p, Y, ldy, out_max);
+}
+
+// Lane totals of the distance and dot-product accumulators.
+DC_Q_AVX2 inline std::int32_t hsum8_i32(__m256i v) {
+  alignas(32) std::int32_t lanes[8];
+  _mm256_store_si256(reinterpret_cast<__m256i*>(lanes), v);
+  std::int32_t s = 0;
+  for (std::int32_t x : lanes) s += x;
+  return s;
+}
+DC_Q_AVX2 inline std::int64_t hsum4_i64(__m256i v) {
+  alignas(32) std::int64_t lanes[4];
+  _mm256_store_si256(reinterpret_cast<__m256i*>(lanes), v);
+  return lanes[0] + lanes[1] + lanes[2] + lanes[3];
 }
 
 // The int16 latents' exact squared distance (the int16-latent matcher): differences in
@@ -460,22 +469,12 @@ DC_Q_AVX2 std::int64_t squared_distance_avx2(const std::int16_t* a, const std::i
   __m256i acc = _mm256_setzero_si256();
   int i = 0;
   for (; i + 8 <= dim; i += 8) {
-    const __m256i d =
-        _mm256_sub_epi32(_mm256_cvtepi16_epi32(_mm_loadu_si128(reinterpret_cast<const __m128i*>(a + i))),
-                         _mm256_cvtepi16_epi32(_mm_loadu_si128(reinterpret_cast<const __m128i*>(b + i))));
+    const __m256i d = _mm256_sub_epi32(load8_i16(a + i), load8_i16(b + i));
     const __m256i odd = _mm256_srli_epi64(d, 32);
     acc = _mm256_add_epi64(acc, _mm256_add_epi64(_mm256_mul_epi32(d, d), _mm256_mul_epi32(odd, odd)));
   }
-  alignas(32) std::int64_t lanes[4];
-  _mm256_store_si256(reinterpret_cast<__m256i*>(lanes), acc);
-  std::int64_t s = lanes[0] + lanes[1] + lanes[2] + lanes[3];
-  for (; i < dim; ++i) {
-    const std::int64_t d = a[i] - b[i];
-    s += d * d;
-  }
-  return s;
+  return hsum4_i64(acc) + squared_distance_reference(a + i, b + i, dim - i);
 }
-
 
 // The int8 latents' squared distance: differences in int16 lanes (|d| <= 254), VPMADDWD
 // pair sums of their squares into int32 lanes (the reference's int32 bound), 16 a turn.
@@ -487,11 +486,7 @@ DC_Q_AVX2 std::int32_t squared_distance_avx2(const std::int8_t* a, const std::in
                                        _mm256_cvtepi8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(b + i))));
     acc = _mm256_add_epi32(acc, _mm256_madd_epi16(d, d));
   }
-  alignas(32) std::int32_t lanes[8];
-  _mm256_store_si256(reinterpret_cast<__m256i*>(lanes), acc);
-  std::int32_t s = 0;
-  for (std::int32_t v : lanes) s += v;
-  return s + squared_distance_reference(a + i, b + i, dim - i);
+  return hsum8_i32(acc) + squared_distance_reference(a + i, b + i, dim - i);
 }
 
 // The dot products (the cosine matcher): int8 widened to int16 lanes, VPMADDWD pair sums
@@ -505,11 +500,7 @@ DC_Q_AVX2 std::int32_t dot_avx2(const std::int8_t* a, const std::int8_t* b, int 
     acc = _mm256_add_epi32(acc, _mm256_madd_epi16(
                                     _mm256_cvtepi8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(a + i))),
                                     _mm256_cvtepi8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(b + i)))));
-  alignas(32) std::int32_t lanes[8];
-  _mm256_store_si256(reinterpret_cast<__m256i*>(lanes), acc);
-  std::int32_t s = 0;
-  for (std::int32_t v : lanes) s += v;
-  return s + dot_reference(a + i, b + i, dim - i);
+  return hsum8_i32(acc) + dot_reference(a + i, b + i, dim - i);
 }
 DC_Q_AVX2 std::int64_t dot_avx2(const std::int16_t* a, const std::int16_t* b, int dim) {
   __m256i acc = _mm256_setzero_si256();
@@ -519,52 +510,50 @@ DC_Q_AVX2 std::int64_t dot_avx2(const std::int16_t* a, const std::int16_t* b, in
     acc = _mm256_add_epi64(acc, _mm256_add_epi64(_mm256_mul_epi32(x, y),
                                                  _mm256_mul_epi32(_mm256_srli_epi64(x, 32), _mm256_srli_epi64(y, 32))));
   }
-  alignas(32) std::int64_t lanes[4];
-  _mm256_store_si256(reinterpret_cast<__m256i*>(lanes), acc);
-  return lanes[0] + lanes[1] + lanes[2] + lanes[3] + dot_reference(a + i, b + i, dim - i);
+  return hsum4_i64(acc) + dot_reference(a + i, b + i, dim - i);
 }
 
 }  // namespace
 
 void add_requantized(std::int16_t* y, const std::int8_t* z, int dim, std::int32_t m, std::int32_t shift) {
-  if (norms_have_avx2())
+  if (x86::has_avx2())
     add_requantized_avx2(y, z, dim, m, shift);
   else
     add_requantized_reference(y, z, dim, m, shift);
 }
 void add_requantized(std::int16_t* y, const std::int16_t* z, int dim, std::int32_t m, std::int32_t shift) {
-  if (norms_have_avx2())
+  if (x86::has_avx2())
     add_requantized_avx2(y, z, dim, m, shift);
   else
     add_requantized_reference(y, z, dim, m, shift);
 }
 
 std::int64_t squared_distance(const std::int16_t* a, const std::int16_t* b, int dim) {
-  return norms_have_avx2() ? squared_distance_avx2(a, b, dim) : squared_distance_reference(a, b, dim);
+  return x86::has_avx2() ? squared_distance_avx2(a, b, dim) : squared_distance_reference(a, b, dim);
 }
 std::int32_t squared_distance(const std::int8_t* a, const std::int8_t* b, int dim) {
-  return norms_have_avx2() ? squared_distance_avx2(a, b, dim) : squared_distance_reference(a, b, dim);
+  return x86::has_avx2() ? squared_distance_avx2(a, b, dim) : squared_distance_reference(a, b, dim);
 }
 std::int32_t dot(const std::int8_t* a, const std::int8_t* b, int dim) {
-  return norms_have_avx2() ? dot_avx2(a, b, dim) : dot_reference(a, b, dim);
+  return x86::has_avx2() ? dot_avx2(a, b, dim) : dot_reference(a, b, dim);
 }
 std::int64_t dot(const std::int16_t* a, const std::int16_t* b, int dim) {
-  return norms_have_avx2() ? dot_avx2(a, b, dim) : dot_reference(a, b, dim);
+  return x86::has_avx2() ? dot_avx2(a, b, dim) : dot_reference(a, b, dim);
 }
 
 void gru_update(const std::int16_t* gates, int blocks, int block, const std::int16_t* h, const GruTables& t,
                 std::int16_t* h_next) {
-  if (norms_have_avx2())
+  if (x86::has_avx2())
     gru_update_avx2(gates, blocks, block, h, t, h_next);
   else
     gru_update_reference(gates, blocks, block, h, t, h_next);
 }
 
-const char* norm_variant() { return norms_have_avx2() ? "avx2" : "reference"; }
+const char* norm_variant() { return x86::has_avx2() ? "avx2" : "reference"; }
 
 void rms_norm_silu(std::int16_t* X, int ldx, int n, int dim, const std::int16_t* gamma, const NormParams& p,
                    const std::int16_t* lut) {
-  if (norms_have_avx2())
+  if (x86::has_avx2())
     p.norm_frac_bits == kNormFracBits ? rms_norm_silu_avx2<kNormFracBits>(X, ldx, n, dim, gamma, p, lut)
                                       : rms_norm_silu_avx2<kNormFracBitsFine>(X, ldx, n, dim, gamma, p, lut);
   else
@@ -583,14 +572,14 @@ void layer_norm(const std::int16_t* X, int ldx, int n, int dim, const std::int16
 
 void add_residual_wide(const std::int16_t* p, const std::int8_t* z, int dim, std::int32_t m, std::int32_t shift,
                        std::int32_t* r) {
-  if (norms_have_avx2())
+  if (x86::has_avx2())
     add_residual_wide_avx2(p, z, dim, m, shift, r);
   else
     add_residual_wide_reference(p, z, dim, m, shift, r);
 }
 void add_residual_wide(const std::int16_t* p, const std::int16_t* z, int dim, std::int32_t m, std::int32_t shift,
                        std::int32_t* r) {
-  if (norms_have_avx2())
+  if (x86::has_avx2())
     add_residual_wide_avx2(p, z, dim, m, shift, r);
   else
     add_residual_wide_reference(p, z, dim, m, shift, r);

@@ -40,13 +40,12 @@ const char* const kName = "m7-dsp";
 
 namespace {
 
-inline std::uint32_t load_u32(const void* p) {
-  std::uint32_t v;
-  __builtin_memcpy(&v, p, 4);  // one LDR: the Cortex-M7 handles unaligned word loads
-  return v;
+// rounding_divide_by_pot(v, kE), kE >= 1, in (R)'s form (ties away from zero):
+// floor((v + 2^(kE-1) - [v < 0]) / 2^kE), for v + 2^(kE-1) < 2^31.
+template <int kE>
+inline std::int32_t round_pot(std::int32_t v) {
+  return (v + (1 << (kE - 1)) + (v >> 31)) >> kE;
 }
-
-inline std::uint32_t ror8(std::uint32_t v) { return (v >> 8) | (v << 24); }
 
 inline std::int32_t smmlar(std::int32_t a, std::int32_t b, std::int32_t acc) {
   std::int32_t r;
@@ -171,7 +170,7 @@ inline std::int32_t silu(std::int32_t t, const std::int16_t* mid) {
   const std::uint32_t w = load_u32(mid + (u >> 8));
   const std::int32_t k = f * 0xFFFF + 256;  // (f << 16) | (256 - f)
   const std::int32_t v = __smuad(static_cast<std::int32_t>(w), k);
-  const std::int32_t r = (v + (1 << (kE - 1)) + (v >> 31)) >> kE;
+  const std::int32_t r = round_pot<kE>(v);
   return kClamp ? clamp_sym<kOutBits>(r) : r;
 }
 
@@ -206,8 +205,7 @@ bool silu_clamp_needed(const std::int16_t* lut) {
   std::int32_t lo = lane_lo(mn) < lane_hi(mn) ? lane_lo(mn) : lane_hi(mn);
   hi = last > hi ? last : hi;
   lo = last < lo ? last : lo;
-  const auto round = [](std::int32_t v) { return (v + (1 << (kE - 1)) + (v >> 31)) >> kE; };
-  return round(hi * 256) > kMax || round(lo * 256) < -kMax;
+  return round_pot<kE>(hi * 256) > kMax || round_pot<kE>(lo * 256) < -kMax;
 }
 
 // sum_i x[i]^2 of an int16 row: SMLALD on packed pairs (the exact int64 sum).
@@ -567,7 +565,7 @@ void gru_update(const std::int16_t* gates, int blocks, int block, const std::int
       const std::int32_t c = silu<16, true>(rc, candidate);
       const std::int32_t u = silu<16, true>(gr[2 * block + j], update);
       const std::int32_t v = u * (c - hg[j]);  // |v| < 2^31 (the reference's bound)
-      out[j] = static_cast<std::int16_t>(hg[j] + ((v + (1 << 14) + (v >> 31)) >> 15));
+      out[j] = static_cast<std::int16_t>(hg[j] + round_pot<15>(v));
     }
   }
 }

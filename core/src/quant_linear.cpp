@@ -7,6 +7,7 @@
 // NEON's int8 dot product (SDOT) does not apply: the activations are int16.
 #include "dreamchunk/quant/fixed_point.hpp"
 #include "dreamchunk/quant/int8_kernels.hpp"
+#include "quant_twins.hpp"
 
 #if defined(__ARM_FEATURE_SIMD32) && !defined(__aarch64__)
 #include <arm_acle.h>
@@ -46,14 +47,6 @@ inline void linear_wide_rows(const std::int16_t* W, const std::int32_t* bias, co
 // of the row. The row is packed once and used by every output.
 constexpr int kMaxIn = 1024;
 alignas(8) std::int16_t g_row[kMaxIn];  // LDRD needs a word-aligned address
-
-inline std::uint32_t ror8(std::uint32_t v) { return (v >> 8) | (v << 24); }
-
-inline std::uint32_t load_u32(const void* p) {
-  std::uint32_t v;
-  __builtin_memcpy(&v, p, 4);  // one LDR: Cortex-M7 handles unaligned word loads
-  return v;
-}
 
 void linear_m7(const std::int8_t* W, const std::int32_t* bias, const std::int32_t* requant, int out, int in,
                const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy, std::int32_t lo, std::int32_t hi) {
@@ -590,13 +583,11 @@ __attribute__((target("avx2"))) inline void tile4_avx2(const std::int8_t* w0, in
     const __m256i h01 = _mm256_hadd_epi32(a[r][0], a[r][1]), h23 = _mm256_hadd_epi32(a[r][2], a[r][3]);
     const __m256i h = _mm256_hadd_epi32(h01, h23);
     const __m128i sum = _mm_add_epi32(_mm256_castsi256_si128(h), _mm256_extracti128_si256(h, 1));
-    alignas(16) std::int32_t acc[4];
-    _mm_store_si128(reinterpret_cast<__m128i*>(acc), sum);
     _mm_storeu_si128(reinterpret_cast<__m128i*>(sums[r] + o), sum);
     if (tail < in)  // the all-int8 model's 6- and 13-wide input layers; every other layer is whole
       for (int k = 0; k < 4; ++k) {
         const std::int8_t* w = w0 + static_cast<long>(k) * in;
-        std::int32_t t = acc[k];
+        std::int32_t t = sums[r][o + k];
         for (int i = tail; i < in; ++i) t += w[i] * x[r][i];
         sums[r][o + k] = t;
       }
@@ -642,11 +633,6 @@ __attribute__((target("avx2"))) void linear_avx2(const std::int8_t* W, const std
     std::int16_t* const y[1] = {Y + static_cast<long>(r) * ldy};
     rows_avx2<1>(W, bias, requant, out, in, x, y, sums, lo, hi);
   }
-}
-
-bool cpu_has_avx2() {
-  static const bool has = __builtin_cpu_supports("avx2");
-  return has;
 }
 
 // ---- AVX-512 VNNI (x86-64-v4 with VNNI, e.g. Zen 4, Ice Lake), chosen at run time.
@@ -848,14 +834,14 @@ bool cpu_has_vnni() {
 #if DC_Q_LINEAR_SSE2
 void linear_avx2_twin(const std::int8_t* W, const std::int32_t* bias, const std::int32_t* requant, int out, int in,
                       const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy, std::int32_t lo, std::int32_t hi) {
-  if (cpu_has_avx2() && out <= 1024)
+  if (x86::has_avx2() && out <= 1024)
     linear_avx2(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
   else
     linear_reference(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
 }
 void linear_avx2_twin(const std::int16_t* W, const std::int32_t* bias, const std::int32_t* requant, int out, int in,
                       const std::int16_t* X, int ldx, int n, std::int16_t* Y, int ldy, std::int32_t lo, std::int32_t hi) {
-  if (cpu_has_avx2())
+  if (x86::has_avx2())
     linear_w16_avx2(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
   else
     linear_reference(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
@@ -868,7 +854,7 @@ const char* linear_variant() {
 #elif DC_Q_LINEAR_NEON
   return "neon";
 #elif DC_Q_LINEAR_SSE2
-  return cpu_has_vnni() ? "avx512-vnni" : (cpu_has_avx2() ? "avx2" : "sse2");
+  return cpu_has_vnni() ? "avx512-vnni" : (x86::has_avx2() ? "avx2" : "sse2");
 #else
   return "reference";
 #endif
@@ -888,7 +874,7 @@ void linear(const std::int8_t* W, const std::int32_t* bias, const std::int32_t* 
 #elif DC_Q_LINEAR_SSE2
   if (cpu_has_vnni() && out <= 1024)
     linear_vnni(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
-  else if (cpu_has_avx2() && out <= 1024)
+  else if (x86::has_avx2() && out <= 1024)
     linear_avx2(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
   else
     linear_sse2(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
@@ -907,7 +893,7 @@ void linear(const std::int16_t* W, const std::int32_t* bias, const std::int32_t*
 #elif DC_Q_LINEAR_SSE2
   if (cpu_has_vnni() && in > kNarrowIn)
     linear_w16_avx512(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
-  else if (cpu_has_avx2())
+  else if (x86::has_avx2())
     linear_w16_avx2(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);
   else
     linear_sse2(W, bias, requant, out, in, X, ldx, n, Y, ldy, lo, hi);

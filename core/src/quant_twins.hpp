@@ -15,6 +15,16 @@
 namespace dc {
 namespace q {
 
+// A 32-bit word at any address (one LDR on the Cortex-M7, which handles unaligned word
+// loads), and a word rotated right by 8 (SXTB16's ROR #8 operand): the Cortex-M7 twins'
+// word access (quant_linear.cpp, quant_kernels_m7.cpp).
+inline std::uint32_t load_u32(const void* p) {
+  std::uint32_t v;
+  __builtin_memcpy(&v, p, 4);
+  return v;
+}
+inline std::uint32_t ror8(std::uint32_t v) { return (v >> 8) | (v << 24); }
+
 // Normalised value in Q11 from x and 1/sqrt(v), bounded so that x gamma fits int32.
 inline std::int32_t normalise(std::int32_t x, const QuantizedMultiplier& r) {
   return clamp_i32(multiply_by_quantized_multiplier(x, r.multiplier, r.shift + kNormFracBits), -65535, 65535);

@@ -10,6 +10,13 @@ namespace dc {
 namespace q {
 namespace x86 {
 
+// Whether this CPU runs AVX2 (asked once; the build itself stays baseline x86-64): the
+// matmul's and the norms' AVX2 twins both dispatch on it.
+inline bool has_avx2() {
+  static const bool has = __builtin_cpu_supports("avx2");
+  return has;
+}
+
 // The exact int64 total of PMADDWD pair sums kept split as int32 lanes of their high and
 // low 16 bits (|pair sum| < 2^31; each lane sums fewer than 2^16 of them): sum(hi) 2^16 +
 // sum(lo).
