@@ -153,5 +153,12 @@ if [ "$eval" = 1 ]; then
     "$(awk -v s="$ev_s" -v k="$K" 'BEGIN { print s / k }')" "$ev_lo" "$ev_hi"
   inside=$(awk -v s="$hil_s" -v k="$K" -v lo="$ev_lo" -v hi="$ev_hi" 'BEGIN { r = s / k; print (r >= lo && r <= hi) ? "yes" : "no" }')
   echo "  HIL success rate inside eval's 95 % interval: $inside"
+  # Episode for episode: both record (failure, index, seed, steps, success) per episode in
+  # the same JSON layout. The bench reproduces eval exactly when the policy source draws the
+  # episode's noise (on the board, or a server that reads noise_seed, docs/openpi-protocol.md);
+  # otherwise the two are samples of the same distribution.
+  episodes() { grep -o '"failure":"[^"]*","index":[0-9]*,"seed":[0-9]*,"steps":[0-9]*,"success":[a-z]*' "$1"; }
+  same=$(paste -d '|' <(episodes "$out/$tag.hil.json") <(episodes "$out/$tag.eval.json") | awk -F'|' '$1 == $2' | wc -l)
+  echo "  episodes identical to eval's (outcome and length): $same/$K"
 fi
 echo "  logs and results: $out/$tag.*"

@@ -106,6 +106,10 @@ class So101Board {
     return command(q);
   }
 
+  // A scene reset (a new episode, the operator moved the arm): the last command belongs to
+  // the old scene, so until the next command hold() keeps the arm where it is measured.
+  void forget_command() { have_command_ = false; }
+
   const BoardCounters& counters() const { return counters_; }
   const Calibration& calibration() const { return cal_; }
 

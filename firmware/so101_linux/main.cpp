@@ -393,7 +393,7 @@ int run(const Rig& rig, const dc::ModelView& wm_view) {
   for (int j = 0; j < kJ; ++j) q_min[j] = q_max[j] = so101::So101Board::counts_to_rad(cal.joint[j], rig.start[j]);
   std::uint64_t deadline = clock.now_us();
   int lost_in_a_row = 0, overruns = 0, exit_code = kExitOk, ticks_run = 0;
-  std::uint32_t lockstep_waits = 0, lockstep_timeouts = 0, hold_writes = 0;
+  std::uint32_t lockstep_waits = 0, lockstep_timeouts = 0, hold_writes = 0, resets_seen = 0;
   const int max_ticks = o.ticks > 0 ? o.ticks : kMaxTicks;
   for (int t = 0; t < max_ticks; ++t) {
     if (o.ticks == 0 && rig.sensor != nullptr && all_episodes_done(*rig.sensor)) break;
@@ -401,12 +401,23 @@ int run(const Rig& rig, const dc::ModelView& wm_view) {
     // starts (bounded), as `dreamchunk eval` hands it over d ticks after its request.
     if (o.lockstep) dc::firmware::linux_fw::lockstep_wait(source, clock, deadline_us, &lockstep_waits, &lockstep_timeouts);
     Status s = loop.tick();
+    if (gate.resets() != resets_seen) {
+      // A new episode: the scene was reset, the last command was the old scene's.
+      resets_seen = gate.resets();
+      board.forget_command();
+    }
     if (!loop.acted()) {
-      // No action this tick: the servos keep their goal, re-sent so every tick ends with
-      // one sync write.
-      const Status h = board.hold();
-      ++hold_writes;
-      if (s == Status::kOk) s = h;
+      // No action this tick: the servos keep their goal. In real time it is re-sent, so
+      // every tick ends with one sync write (a servo that rebooted gets its goal back). In
+      // lockstep nothing is written, as dreamchunk eval's board writes nothing: the
+      // emulator counts the tick's period at the next tick's read (docs/hil.md, "Time").
+      // A tick whose read failed still writes, or the emulator would take the next read
+      // for a retry of this one.
+      if (!o.lockstep || s != Status::kOk) {
+        const Status h = board.hold();
+        ++hold_writes;
+        if (s == Status::kOk) s = h;
+      }
     }
     ++ticks_run;
     g_cycle_us[t] = timed.read_us + timed.write_us;

@@ -322,6 +322,12 @@ int main(int argc, char** argv) {
     out["mean_steps"] = r.mean_steps;
     out["failures"] = r.failures;
     if (!r.failure_details.empty()) out["failure_details"] = r.failure_details;
+    // Per episode, in the layout of the HIL emulators' --results (servo-emu / can-emu --task),
+    // so a bench run and eval compare episode for episode (scripts/bench_hil.sh).
+    nlohmann::json per_episode = nlohmann::json::array();
+    for (const dc::sim::EvalEpisode& e : r.episode_results)
+      per_episode.push_back({{"index", e.index}, {"seed", e.seed}, {"success", e.success}, {"failure", e.failure}, {"steps", e.steps}});
+    out["episode_results"] = per_episode;
     if (ev_json) {
       std::cout << out.dump() << std::endl;
     } else {

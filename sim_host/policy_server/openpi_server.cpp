@@ -170,6 +170,7 @@ struct OpenpiServer::Impl {
       req.has_prompt = msg.has_prompt;
       req.num_samples = msg.num_samples;
       req.has_num_samples = msg.has_num_samples;
+      req.noise_seed = msg.noise_seed;
       req.connection = id;
       if (req.num_samples > std::max(1, md.max_batch)) {
         return send_error(ws, "num_samples " + std::to_string(req.num_samples) + " exceeds max_batch " +

@@ -26,6 +26,7 @@ struct ServerRequest {
   bool has_prompt = false;
   int num_samples = 1;          // 1 if the key was absent
   bool has_num_samples = false;
+  std::uint64_t noise_seed = 0;  // 0 if the key was absent
   int connection = 0;           // the server's id of the connection (0, 1, ... in accept order)
 };
 

@@ -68,7 +68,11 @@ class Served {
   const policy::FlowPolicy& policy() const { return policy_; }
 
   // n chunks for obs into out (n x H x A): false with *error when the request cannot be served.
-  bool infer(const float* obs, int obs_dim, int n, int connection, const char* via, float* out, std::string* error) {
+  // A nonzero noise_seed that differs from the last one reseeds the sampling noise, as the
+  // on-board policy does (firmware/onboard_policy.hpp): one batched request per cycle then
+  // draws what `dreamchunk eval` draws for the episode.
+  bool infer(const float* obs, int obs_dim, int n, std::uint64_t noise_seed, int connection, const char* via,
+             float* out, std::string* error) {
     if (obs_dim != policy_.obs_dim()) {
       *error = "observation/state has " + std::to_string(obs_dim) + " values, the policy of " + o_.task + " takes " +
                std::to_string(policy_.obs_dim());
@@ -82,6 +86,11 @@ class Served {
     {
       std::lock_guard<std::mutex> lock(mutex_);
       const auto t0 = std::chrono::steady_clock::now();
+      if (noise_seed != 0 && noise_seed != noise_seed_) {
+        noise_seed_ = noise_seed;
+        rng_.reseed(noise_seed);
+        ++reseeds_;
+      }
       policy_.sample(obs, n, rng_, out);
       infer_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
       ++requests_;
@@ -101,6 +110,7 @@ class Served {
     std::lock_guard<std::mutex> lock(mutex_);
     return {{"requests", requests_},
             {"candidates", candidates_},
+            {"noise_reseeds", reseeds_},
             {"infer_ms_mean", requests_ ? infer_ms_sum_ / static_cast<double>(requests_) : 0.0},
             {"infer_ms_max", infer_ms_max_}};
   }
@@ -109,9 +119,10 @@ class Served {
   const Options& o_;
   policy::FlowPolicy policy_;
   Pcg32 rng_;
+  std::uint64_t noise_seed_ = 0;
   Error error_ = Error::kOk;
   mutable std::mutex mutex_;
-  std::uint64_t requests_ = 0, candidates_ = 0;
+  std::uint64_t requests_ = 0, candidates_ = 0, reseeds_ = 0;
   double infer_ms_sum_ = 0.0, infer_ms_max_ = 0.0;
 };
 
@@ -148,11 +159,12 @@ int run(Options& o) {
   sc.metadata.action_dim = a;
   sc.metadata.obs_dim = pol.obs_dim();
   sc.metadata.max_batch = o.max_batch;
+  sc.metadata.noise_seed = true;  // requests may carry the episode's noise seed (docs/openpi-protocol.md)
   Served* s = served.get();
   sc.policy = [s, h, a](const ServerRequest& req, std::vector<float>* actions, int* n_out, std::string* err) {
     actions->resize(static_cast<std::size_t>(*n_out * h * a));
-    return s->infer(req.obs.data(), static_cast<int>(req.obs.size()), *n_out, req.connection, "openpi",
-                    actions->data(), err);
+    return s->infer(req.obs.data(), static_cast<int>(req.obs.size()), *n_out, req.noise_seed, req.connection,
+                    "openpi", actions->data(), err);
   };
   OpenpiServer server(sc);
   if (!server.start(&error)) {
@@ -174,8 +186,8 @@ int run(Options& o) {
     lc.obs_dim = pol.obs_dim();
     lc.max_candidates = policy::HostPolicyCaps::kMaxCandidates;
     const char* via = pty ? "link-pty" : "link-udp";
-    lc.policy = [s, via](const float* obs, int obs_dim, int n, float* out, std::string* err) {
-      return s->infer(obs, obs_dim, n, 0, via, out, err);
+    lc.policy = [s, via](const float* obs, int obs_dim, int n, std::uint64_t noise_seed, float* out, std::string* err) {
+      return s->infer(obs, obs_dim, n, noise_seed, 0, via, out, err);
     };
     links.push_back(std::make_unique<LinkServer>(lc));
     if (!links.back()->start(&error)) {

@@ -100,7 +100,7 @@ struct LinkServer::Impl {
         req.copy_obs(obs.data());
         out.resize(static_cast<std::size_t>(n * cfg.chunk_length * cfg.action_dim));
         const auto t0 = std::chrono::steady_clock::now();
-        ok = cfg.policy(obs.data(), req.obs_dim, n, out.data(), &error);
+        ok = cfg.policy(obs.data(), req.obs_dim, n, req.noise_seed, out.data(), &error);
         const auto us = std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::steady_clock::now() - t0).count();
         if (ok) {
           std::lock_guard<std::mutex> lock(mutex);
@@ -139,7 +139,7 @@ bool LinkServer::start(std::string* error) {
   }
   const std::size_t mtu = m.cfg.pty ? lk::kMtuUart : lk::kMtuUdp;
   const std::size_t reply = lk::chunk_reply_size(m.cfg.max_candidates, m.cfg.chunk_length, m.cfg.action_dim);
-  const std::size_t request = lk::batch_request_size(m.cfg.obs_dim, 256);
+  const std::size_t request = lk::batch_request_size(m.cfg.obs_dim, 256, true);
   m.tx_frame.resize(lk::kMtuUdp);  // room for either MTU
   m.rx_frame.resize(2 * lk::kMtuUdp);
   m.tx_message.resize(reply);

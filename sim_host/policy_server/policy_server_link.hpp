@@ -15,8 +15,10 @@
 namespace dc {
 namespace sim {
 
-// n chunks (n x H x A floats) for obs; false with *error: an error reply goes back.
-using LinkPolicy = std::function<bool(const float* obs, int obs_dim, int n, float* out, std::string* error)>;
+// n chunks (n x H x A floats) for obs, with the request's noise seed (0: none sent); false
+// with *error: an error reply goes back.
+using LinkPolicy = std::function<bool(const float* obs, int obs_dim, int n, std::uint64_t noise_seed, float* out,
+                                      std::string* error)>;
 
 struct LinkServerConfig {
   bool pty = false;       // false: UDP on udp_port; true: a pty (pty_path() tells which)

@@ -1,5 +1,6 @@
 #include "run/eval.hpp"
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cmath>
@@ -32,6 +33,7 @@ using Clock = std::chrono::steady_clock;
 double us_since(Clock::time_point t0) { return std::chrono::duration<double, std::micro>(Clock::now() - t0).count(); }
 
 struct Totals {
+  std::vector<EvalEpisode> episodes;
   int successes = 0, steps = 0;
   std::map<std::string, int> failures;
   std::map<std::string, int> failure_details;  // "failure: detail", when the task gives one
@@ -39,6 +41,7 @@ struct Totals {
   long coverage_ticks = 0, switches = 0, late = 0, holds = 0, ticks = 0, predictor_steps = 0, cycles = 0, rejected = 0;
   double encode_us = 0.0, end_us = 0.0, policy_ms = 0.0;
   void add(const Totals& o) {
+    episodes.insert(episodes.end(), o.episodes.begin(), o.episodes.end());
     successes += o.successes;
     steps += o.steps;
     for (const auto& f : o.failures) failures[f.first] += f.second;
@@ -173,6 +176,13 @@ bool run_all(const std::string& task_name, const EvalConfig& cfg, const ModelVie
       }
       source.finish_episode();
       source.totals_.steps += steps;
+      EvalEpisode ep;
+      ep.index = i;
+      ep.seed = seed;
+      ep.success = s.success;
+      ep.failure = s.success ? "" : (s.failed ? s.failure : "timeout");
+      ep.steps = steps;
+      source.totals_.episodes.push_back(ep);
       if (s.success) {
         ++source.totals_.successes;
         ++successes;
@@ -285,6 +295,9 @@ bool run_eval(const std::string& task_name, const EvalConfig& cfg, EvalResult* r
   r.successes = totals.successes;
   r.ci = wilson95(totals.successes, cfg.episodes);
   r.mean_steps = static_cast<double>(totals.steps) / cfg.episodes;
+  r.episode_results = totals.episodes;
+  std::sort(r.episode_results.begin(), r.episode_results.end(),
+            [](const EvalEpisode& a, const EvalEpisode& b) { return a.index < b.index; });
   r.failures = totals.failures;
   r.failure_details = totals.failure_details;
   const double ticks = static_cast<double>(std::max<long>(1, totals.ticks));

@@ -11,6 +11,7 @@
 #include <cstdint>
 #include <map>
 #include <string>
+#include <vector>
 
 #include "run/episode.hpp"
 
@@ -36,7 +37,18 @@ struct EvalConfig {
   bool progress = true;
 };
 
+// One episode's outcome, as the HIL emulators record theirs (servo_emu/bench_episodes.hpp),
+// so a bench run and eval compare episode for episode.
+struct EvalEpisode {
+  int index = 0;
+  std::uint64_t seed = 0;  // episode_seed(seed, index)
+  bool success = false;
+  std::string failure;     // "" on success, the task's failure name, or "timeout"
+  int steps = 0;
+};
+
 struct EvalResult {
+  std::vector<EvalEpisode> episode_results;  // in episode order
   int episodes = 0;
   int successes = 0;
   Interval ci;

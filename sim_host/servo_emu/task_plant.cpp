@@ -167,9 +167,14 @@ void TaskPlant::presents_requested(bool new_tick) {
     publish_frame();
     return;
   }
-  // Lockstep: a tick whose firmware wrote no goals simulates nothing (dreamchunk-so101
-  // re-sends its last goals on a tick without an action, So101Board::hold()).
-  if (cfg_.lockstep && state_ == EpisodeState::kRunning && tick_open_) ++counters_.ticks_without_goals;
+  // Lockstep: a tick whose firmware wrote no goals (a tick without an action: the servos
+  // keep their goals, as dreamchunk eval's board writes nothing) is a period too, simulated
+  // now, before this tick's state is read.
+  if (cfg_.lockstep && state_ == EpisodeState::kRunning && tick_open_) {
+    ++counters_.ticks_without_goals;
+    tick_open_ = false;
+    run_period();
+  }
   tick_open_ = false;
   if (ended(state_) && reported_) {
     if (episode_ + 1 >= cfg_.episodes) {

@@ -734,6 +734,41 @@ TEST_CASE("round trip: a batch request and its N=20 H=30 A=6 reply at MTU 64 / 2
   }
 }
 
+TEST_CASE("batch request: the episode's noise seed rides behind flags bit 0; other flags are refused") {
+  PolicyRequest req = make_request(9);
+  std::uint8_t buf[batch_request_size(kObs, 64, true)];
+  std::size_t size = 0;
+  BatchRequestView v;
+  REQUIRE(encode_batch_request(req, buf, sizeof buf, &size) == LinkError::kOk);
+  CHECK(size == batch_request_size(kObs, 19));  // no seed: the layout of before
+  REQUIRE(decode_batch_request(buf, size, &v) == LinkError::kOk);
+  CHECK(v.noise_seed == 0u);
+  req.noise_seed = 0x0123456789abcdefull;
+  REQUIRE(encode_batch_request(req, buf, sizeof buf, &size) == LinkError::kOk);
+  CHECK(size == batch_request_size(kObs, 19, true));
+  CHECK(size == batch_request_size(kObs, 19) + 8);
+  REQUIRE(decode_batch_request(buf, size, &v) == LinkError::kOk);
+  CHECK(v.noise_seed == 0x0123456789abcdefull);
+  CHECK(v.cycle == 9u);
+  float obs[kObs];
+  v.copy_obs(obs);
+  CHECK(std::memcmp(obs, g_obs, sizeof obs) == 0);
+  CHECK(v.prompt_length == 19u);
+  CHECK(std::memcmp(v.prompt, "insert the usb plug", 19) == 0);
+  // The flag with a zero seed, a reserved flag bit, the flag without the seed's bytes.
+  std::uint8_t bad[sizeof buf];
+  std::memcpy(bad, buf, size);
+  std::memset(bad + kRequestHeaderSize, 0, 8);
+  CHECK(decode_batch_request(bad, size, &v) == LinkError::kBadMessage);
+  std::memcpy(bad, buf, size);
+  bad[14] |= 2;
+  CHECK(decode_batch_request(bad, size, &v) == LinkError::kBadMessage);
+  req.noise_seed = 0;
+  REQUIRE(encode_batch_request(req, bad, sizeof bad, &size) == LinkError::kOk);
+  bad[14] = 1;
+  CHECK(decode_batch_request(bad, size, &v) == LinkError::kBadMessage);
+}
+
 TEST_CASE("client: bad shape, NaN, infinity, out-of-range, stale cycles and server errors") {
   Bench b(kMtuUart, false);
   const float lo[kA] = {-1, -1, -1, -1, -1, -1};

@@ -292,9 +292,42 @@ TEST_CASE("codec: (N, H, A) replies, timing, metadata") {
   CHECK(back.action_dim == 6);
   CHECK(back.obs_dim == 24);
   CHECK(back.max_batch == 20);
+  CHECK_FALSE(back.noise_seed);
+  md.noise_seed = true;
+  REQUIRE(encode_metadata(md, &b) == PolicyStatus::kOk);
+  REQUIRE(decode_metadata(b.data(), b.size(), &back) == PolicyStatus::kOk);
+  CHECK(back.noise_seed);
   const Bytes empty_map = {0x80};  // an openpi policy without metadata
   REQUIRE(decode_metadata(empty_map.data(), empty_map.size(), &back) == PolicyStatus::kOk);
   CHECK(back.max_batch == 0);
+  CHECK_FALSE(back.noise_seed);
+  Mp seed_str;  // noise_seed must be a bool
+  seed_str.map(1);
+  seed_str.str("noise_seed");
+  seed_str.str("yes");
+  CHECK(decode_metadata(seed_str.b.data(), seed_str.b.size(), &back) == PolicyStatus::kProtocolError);
+
+  // A request's noise_seed: the full 64 bits; absent when 0; anything but a uint refused.
+  const float st[3] = {1.0f, 2.0f, 3.0f};
+  ObservationMessage om;
+  om.state = st;
+  om.obs_dim = 3;
+  om.noise_seed = 0xfedcba9876543210ull;
+  REQUIRE(encode_observation(om, &b) == PolicyStatus::kOk);
+  RequestMessage rm;
+  REQUIRE(decode_request(b.data(), b.size(), &rm) == PolicyStatus::kOk);
+  CHECK(rm.noise_seed == 0xfedcba9876543210ull);
+  om.noise_seed = 0;
+  REQUIRE(encode_observation(om, &b) == PolicyStatus::kOk);
+  REQUIRE(decode_request(b.data(), b.size(), &rm) == PolicyStatus::kOk);
+  CHECK(rm.noise_seed == 0u);
+  Mp bad_seed;
+  bad_seed.map(2);
+  bad_seed.str("observation/state");
+  bad_seed.ndarray("<f4", {3}, st, sizeof st);
+  bad_seed.str("noise_seed");
+  bad_seed.b.push_back(0xff);  // negative fixint -1
+  CHECK(decode_request(bad_seed.b.data(), bad_seed.b.size(), &rm) == PolicyStatus::kProtocolError);
   const Bytes not_a_map = {0x93, 0x01, 0x02, 0x03};
   CHECK(decode_metadata(not_a_map.data(), not_a_map.size(), &back) == PolicyStatus::kProtocolError);
 }
@@ -441,6 +474,34 @@ TEST_CASE("client: a batching server gets one request with num_samples; (N, H, A
   CHECK(r2[1].num_samples == 4);
   CHECK(r2[2].num_samples == 2);
   for (int n = 0; n < 10; ++n) CHECK(b10.at(n, 1, 0) == expected_value(7.0f, n % 4, 1, 0));
+}
+
+TEST_CASE("client: the noise seed goes only to a server whose metadata says it reads it") {
+  Fake plain;  // an openpi server: never sees the key
+  plain.start(plain.config(0, /*max_batch=*/20));
+  OpenpiClient c1(client_config(plain.port()));
+  Batch b1(3);
+  b1.req.noise_seed = 1234;
+  REQUIRE(b1.run(c1) == PolicyStatus::kOk);
+  REQUIRE(plain.requests().size() == 1u);
+  CHECK(plain.requests()[0].noise_seed == 0u);
+
+  Fake seeded;
+  OpenpiServerConfig sc = seeded.config(0, /*max_batch=*/20);
+  sc.metadata.noise_seed = true;
+  seeded.start(sc);
+  OpenpiClient c2(client_config(seeded.port()));
+  REQUIRE(c2.connect() == PolicyStatus::kOk);
+  CHECK(c2.metadata().noise_seed);
+  Batch b2(3);
+  b2.req.noise_seed = 0x123456789abcull;
+  REQUIRE(b2.run(c2) == PolicyStatus::kOk);
+  b2.req.noise_seed = 0;  // the source draws its own noise: no key
+  REQUIRE(b2.run(c2) == PolicyStatus::kOk);
+  const auto r = seeded.requests();
+  REQUIRE(r.size() == 2u);
+  CHECK(r[0].noise_seed == 0x123456789abcull);
+  CHECK(r[1].noise_seed == 0u);
 }
 
 TEST_CASE("client: without batching, N single requests over K connections at once") {

@@ -503,7 +503,8 @@ LinkError encode_batch_request(const PolicyRequest& request, std::uint8_t* out, 
       !fits_u16(request.obs_dim) || prompt_length > 0xFFFF || (request.obs_dim > 0 && request.obs == nullptr)) {
     return LinkError::kBadArgument;
   }
-  const std::size_t total = batch_request_size(request.obs_dim, prompt_length);
+  const bool seeded = request.noise_seed != 0;
+  const std::size_t total = batch_request_size(request.obs_dim, prompt_length, seeded);
   if (capacity < total) return LinkError::kBufferTooSmall;
   put_u32(out, request.cycle);
   put_u16(out + 4, static_cast<std::uint16_t>(request.candidates));
@@ -511,15 +512,24 @@ LinkError encode_batch_request(const PolicyRequest& request, std::uint8_t* out, 
   put_u16(out + 8, static_cast<std::uint16_t>(request.action_dim));
   put_u16(out + 10, static_cast<std::uint16_t>(request.obs_dim));
   put_u16(out + 12, static_cast<std::uint16_t>(prompt_length));
-  put_u16(out + 14, 0);
-  for (int i = 0; i < request.obs_dim; ++i) put_f32(out + kRequestHeaderSize + 4 * i, request.obs[i]);
-  if (prompt_length > 0) std::memcpy(out + kRequestHeaderSize + 4 * request.obs_dim, request.prompt, prompt_length);
+  put_u16(out + 14, seeded ? kRequestFlagNoiseSeed : 0);
+  std::uint8_t* p = out + kRequestHeaderSize;
+  if (seeded) {
+    put_u32(p, static_cast<std::uint32_t>(request.noise_seed));
+    put_u32(p + 4, static_cast<std::uint32_t>(request.noise_seed >> 32));
+    p += kRequestNoiseSeedSize;
+  }
+  for (int i = 0; i < request.obs_dim; ++i) put_f32(p + 4 * i, request.obs[i]);
+  if (prompt_length > 0) std::memcpy(p + 4 * request.obs_dim, request.prompt, prompt_length);
   *size = total;
   return LinkError::kOk;
 }
 
 LinkError decode_batch_request(const std::uint8_t* payload, std::size_t size, BatchRequestView* out) {
-  if (size < kRequestHeaderSize || get_u16(payload + 14) != 0) return LinkError::kBadMessage;
+  if (size < kRequestHeaderSize) return LinkError::kBadMessage;
+  const std::uint16_t flags = get_u16(payload + 14);
+  if ((flags & ~kRequestFlagNoiseSeed) != 0) return LinkError::kBadMessage;  // reserved bits
+  const bool seeded = (flags & kRequestFlagNoiseSeed) != 0;
   BatchRequestView v;
   v.cycle = get_u32(payload);
   v.candidates = get_u16(payload + 4);
@@ -528,11 +538,17 @@ LinkError decode_batch_request(const std::uint8_t* payload, std::size_t size, Ba
   v.obs_dim = get_u16(payload + 10);
   v.prompt_length = get_u16(payload + 12);
   if (v.candidates < 1 || v.chunk_length < 1 || v.action_dim < 1 ||
-      size != batch_request_size(v.obs_dim, v.prompt_length)) {
+      size != batch_request_size(v.obs_dim, v.prompt_length, seeded)) {
     return LinkError::kBadMessage;
   }
-  v.obs = payload + kRequestHeaderSize;
-  v.prompt = reinterpret_cast<const char*>(payload + kRequestHeaderSize + 4 * v.obs_dim);
+  const std::uint8_t* p = payload + kRequestHeaderSize;
+  if (seeded) {
+    v.noise_seed = static_cast<std::uint64_t>(get_u32(p)) | (static_cast<std::uint64_t>(get_u32(p + 4)) << 32);
+    if (v.noise_seed == 0) return LinkError::kBadMessage;  // the flag says a seed, 0 is none
+    p += kRequestNoiseSeedSize;
+  }
+  v.obs = p;
+  v.prompt = reinterpret_cast<const char*>(p + 4 * v.obs_dim);
   *out = v;
   return LinkError::kOk;
 }

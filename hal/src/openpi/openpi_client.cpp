@@ -120,6 +120,7 @@ struct OpenpiClient::Impl {
   OpenpiCounters counters_;
   std::string last_error_;
   Metadata metadata_;
+  std::uint64_t seed_to_send = 0;              // this batch's noise_seed, 0: not sent
 
   // Back-off: 0 while the last attempt succeeded (the next one may go at once).
   std::uint64_t backoff_us = 0;
@@ -418,6 +419,7 @@ struct OpenpiClient::Impl {
     m.obs_dim = req->obs_dim;
     m.prompt = req->prompt;
     m.num_samples = j.count;
+    m.noise_seed = seed_to_send;
     const PolicyStatus st = encode_observation(m, &c.tx);
     if (st != PolicyStatus::kOk) {
       bump(&OpenpiCounters::bad_arguments);
@@ -461,6 +463,7 @@ struct OpenpiClient::Impl {
     {
       std::lock_guard<std::mutex> lock(mu);
       max_batch = metadata_.max_batch;
+      seed_to_send = metadata_.noise_seed ? r.noise_seed : 0;  // only to a server that reads it
     }
     const int per = max_batch > 1 ? std::min(max_batch, r.candidates) : 1;
     jobs.clear();

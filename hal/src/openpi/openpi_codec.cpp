@@ -214,7 +214,8 @@ PolicyStatus encode_observation(const ObservationMessage& msg, std::vector<std::
     Packer pk(sink);
     const bool has_prompt = msg.prompt != nullptr;
     const bool has_n = msg.num_samples > 1;
-    pk.pack_map(1u + (has_prompt ? 1u : 0u) + (has_n ? 1u : 0u));
+    const bool has_seed = msg.noise_seed != 0;
+    pk.pack_map(1u + (has_prompt ? 1u : 0u) + (has_n ? 1u : 0u) + (has_seed ? 1u : 0u));
     pack_str(pk, kKeyState);
     const std::uint32_t shape[1] = {static_cast<std::uint32_t>(msg.obs_dim)};
     pack_ndarray_f4(pk, msg.state, shape, 1);
@@ -225,6 +226,10 @@ PolicyStatus encode_observation(const ObservationMessage& msg, std::vector<std::
     if (has_n) {
       pack_str(pk, kKeyNumSamples);
       pk.pack_int(msg.num_samples);
+    }
+    if (has_seed) {
+      pack_str(pk, kKeyNoiseSeed);
+      pk.pack_uint64(msg.noise_seed);
     }
     return PolicyStatus::kOk;
   } catch (...) {
@@ -296,6 +301,10 @@ PolicyStatus decode_metadata(const std::uint8_t* bytes, std::size_t size, Metada
     if (const msgpack::object* task = map_find(root, "task")) {
       if (task->type != msgpack::type::NIL && !as_string(*task, &out->task)) return PolicyStatus::kProtocolError;
     }
+    if (const msgpack::object* seed = map_find(root, kKeyNoiseSeed)) {
+      if (seed->type == msgpack::type::BOOLEAN) out->noise_seed = seed->via.boolean;
+      else if (seed->type != msgpack::type::NIL) return PolicyStatus::kProtocolError;
+    }
     return PolicyStatus::kOk;
   } catch (...) {
     return PolicyStatus::kProtocolError;
@@ -309,6 +318,7 @@ PolicyStatus decode_request(const std::uint8_t* bytes, std::size_t size, Request
   out->has_prompt = false;
   out->num_samples = 1;
   out->has_num_samples = false;
+  out->noise_seed = 0;
   try {
     msgpack::object_handle oh;
     if (!unpack_all(bytes, size, &oh)) return PolicyStatus::kProtocolError;
@@ -335,6 +345,10 @@ PolicyStatus decode_request(const std::uint8_t* bytes, std::size_t size, Request
       if (!as_int(*n, &v) || v < 1 || v > kMaxNumSamples) return PolicyStatus::kProtocolError;
       out->num_samples = v;
       out->has_num_samples = true;
+    }
+    if (const msgpack::object* seed = map_find(root, kKeyNoiseSeed)) {
+      if (seed->type != msgpack::type::POSITIVE_INTEGER) return PolicyStatus::kProtocolError;
+      out->noise_seed = seed->via.u64;
     }
     return PolicyStatus::kOk;
   } catch (...) {
@@ -380,7 +394,7 @@ PolicyStatus encode_metadata(const Metadata& metadata, std::vector<std::uint8_t>
     out->clear();
     ByteSink sink{out};
     Packer pk(sink);
-    pk.pack_map(5);
+    pk.pack_map(6);
     pack_str(pk, "task");
     pack_str(pk, metadata.task.c_str());
     pack_str(pk, "chunk_length");
@@ -391,6 +405,9 @@ PolicyStatus encode_metadata(const Metadata& metadata, std::vector<std::uint8_t>
     pk.pack_int(metadata.obs_dim);
     pack_str(pk, "max_batch");
     pk.pack_int(metadata.max_batch);
+    pack_str(pk, kKeyNoiseSeed);
+    if (metadata.noise_seed) pk.pack_true();
+    else pk.pack_false();
     return PolicyStatus::kOk;
   } catch (...) {
     return PolicyStatus::kBufferTooSmall;

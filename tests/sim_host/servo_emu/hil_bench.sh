@@ -42,6 +42,10 @@ check_run() {  # SOURCE EPISODES
   grep -q '"out_of_calibration_goals":0' "$out/$tag.emu.err" || fail "$source: a goal outside the calibrated range"
 }
 check_run openpi 3 ""
+# The policy server draws each episode's noise from the seed the firmware sends, as eval
+# seeds its policy: the network path reproduces eval's episodes exactly.
+grep -q "episodes identical to eval's (outcome and length): 3/3" "$out/openpi.txt" ||
+  fail "openpi: the bench's episodes differ from eval's: $(grep identical "$out/openpi.txt")"
 check_run link 2 --no-eval
 check_run link-pty 2 --no-eval
 

@@ -152,9 +152,7 @@ struct Rig {
     float a[6];
     if (action(obs, a)) {
       board->command(a);
-    } else {
-      board->hold();  // as dreamchunk-so101: every tick ends with one sync write
-    }
+    }  // no action: nothing written, as dreamchunk-so101 --lockstep (the next read runs the period)
   }
 };
 
@@ -190,16 +188,24 @@ TEST_CASE("lockstep: one control period per firmware tick, the arm is the task's
   CHECK(rig.plant->state() == EpisodeState::kRunning);
   // The registers show the task's servos.
   for (int i = 0; i < 6; ++i) CHECK(rig.emu->present_position(i) == rig.plant->task().plant().servo(i).present_position());
-  // Reads alone simulate nothing; a tick without an action ends with the firmware's
-  // hold write (So101Board::hold), which is its period.
-  rig.board->observe(obs);
+  // A tick without an action writes nothing: its period runs at the next tick's read,
+  // before that read's state is taken, so the firmware sees what eval's board sees.
   rig.board->observe(obs);
   CHECK(rig.plant->counters().periods == 5);
+  const double before = rig.plant->task().time();
+  rig.board->observe(obs);
+  CHECK(rig.plant->counters().periods == 6);
   CHECK(rig.plant->counters().ticks_without_goals == 1);
-  rig.board->hold();
+  CHECK(rig.plant->task().time() == doctest::Approx(before + period));
+  // A driver's retry (a read of some servos only) is not a new tick.
+  const std::uint8_t first = 1;
+  std::uint16_t one = 0;
+  rig.bus->read_positions(&first, 1, &one);
   CHECK(rig.plant->counters().periods == 6);
+  rig.board->hold();  // the tick's write: its period
+  CHECK(rig.plant->counters().periods == 7);
   rig.board->hold();  // a second write in the same tick: no period, counted
-  CHECK(rig.plant->counters().periods == 6);
+  CHECK(rig.plant->counters().periods == 7);
   CHECK(rig.plant->counters().extra_goal_syncs == 1);
   CHECK(rig.plant->counters().config_mismatches == 0);  // the firmware set LeRobot's P/I/D: the task's
 }
@@ -218,10 +224,15 @@ TEST_CASE("the firmware over the emulated bus sees what the in-process board of 
   std::unique_ptr<SimTask> ref = make_task(kTask);
   REQUIRE(ref);
   ref->reset(episode_seed(7, 0), st);
+  // Ticks without an action (the cycle's first tick, a late batch) on both sides: eval's
+  // board writes nothing, the firmware in lockstep writes nothing.
+  auto acts = [](int t, const float* o, float* a) { return t != 0 && t % 7 != 3 && wave(t, o, a); };
   struct Wave : firmware::ActionSource {
     int t = 0;
-    bool act(const float* obs, int, float* a, int) override { return wave(t, obs, a); }
+    bool (*rule)(int, const float*, float*) = nullptr;
+    bool act(const float* obs, int, float* a, int) override { return rule(t, obs, a); }
   } source;
+  source.rule = acts;
   float obs[so101::kMaxObservation];
   const int dim = rig.obs_dim;
   REQUIRE(dim == ref->spec().obs_dim);
@@ -230,11 +241,12 @@ TEST_CASE("the firmware over the emulated bus sees what the in-process board of 
     source.t = t;
     ref->control_tick(source);
     const float* want = ref->last_observation();
-    rig.tick(obs, [&](const float* o, float* a) { return wave(t, o, a); });
+    rig.tick(obs, [&](const float* o, float* a) { return acts(t, o, a); });
     ref->advance();
     for (int k = 0; k < dim; ++k) mismatches += obs[k] != want[k];
   }
   CHECK(mismatches == 0);
+  CHECK(rig.plant->counters().ticks_without_goals == 7);  // t = 0, 3, 10, 17, 24, 31, 38
   CHECK(rig.sensor->frame.seed == episode_seed(7, 0));
 }
 

@@ -315,17 +315,23 @@ class LinkReceiver {
 // ---- message payloads ---------------------------------------------------------------------------
 //
 //   batch request: cycle u32, N u16, H u16, A u16, obs_dim u16, prompt_length u16,
-//                  reserved u16 (0), obs_dim x f32, prompt_length bytes (UTF-8, no NUL)
+//                  flags u16, [noise_seed u64 if flags bit 0], obs_dim x f32,
+//                  prompt_length bytes (UTF-8, no NUL). Flags bit 0: the request carries
+//                  the episode's noise seed (hal::PolicyRequest::noise_seed, nonzero); the
+//                  other bits are reserved (0).
 //   chunk reply:   cycle u32, N u16, H u16, A u16, reserved u16 (0), server_time_us u32,
 //                  N x H x A x f32 (candidate-major)
 //   error reply:   cycle u32, code u16 (a PolicyStatus), text_length u16, text bytes
 
 constexpr std::size_t kRequestHeaderSize = 16;
+constexpr std::uint16_t kRequestFlagNoiseSeed = 1;
+constexpr std::size_t kRequestNoiseSeedSize = 8;
 constexpr std::size_t kReplyHeaderSize = 16;
 constexpr std::size_t kErrorHeaderSize = 8;
 
-constexpr std::size_t batch_request_size(int obs_dim, std::size_t prompt_length) {
-  return kRequestHeaderSize + 4u * static_cast<std::size_t>(obs_dim) + prompt_length;
+constexpr std::size_t batch_request_size(int obs_dim, std::size_t prompt_length, bool noise_seed = false) {
+  return kRequestHeaderSize + (noise_seed ? kRequestNoiseSeedSize : 0u) + 4u * static_cast<std::size_t>(obs_dim) +
+         prompt_length;
 }
 constexpr std::size_t chunk_reply_size(int n, int h, int a) {
   return kReplyHeaderSize + 4u * static_cast<std::size_t>(n) * static_cast<std::size_t>(h) * static_cast<std::size_t>(a);
@@ -340,6 +346,7 @@ struct BatchRequestView {
   const std::uint8_t* obs = nullptr;  // obs_dim little-endian float32 (maybe unaligned)
   const char* prompt = nullptr;       // prompt_length bytes, not NUL-terminated
   std::size_t prompt_length = 0;
+  std::uint64_t noise_seed = 0;       // 0: not sent
   float obs_at(int i) const;
   void copy_obs(float* out) const;
 };
@@ -428,10 +435,10 @@ struct LinkStorage {
 // N*H*A floats in. (A server swaps tx and rx.)
 template <std::size_t kMaxFrame, int kMaxObs, std::size_t kMaxPrompt, int kMaxN, int kMaxH, int kMaxA>
 using ClientLinkStorage =
-    LinkStorage<kMaxFrame, batch_request_size(kMaxObs, kMaxPrompt), chunk_reply_size(kMaxN, kMaxH, kMaxA)>;
+    LinkStorage<kMaxFrame, batch_request_size(kMaxObs, kMaxPrompt, true), chunk_reply_size(kMaxN, kMaxH, kMaxA)>;
 template <std::size_t kMaxFrame, int kMaxObs, std::size_t kMaxPrompt, int kMaxN, int kMaxH, int kMaxA>
 using ServerLinkStorage =
-    LinkStorage<kMaxFrame, chunk_reply_size(kMaxN, kMaxH, kMaxA), batch_request_size(kMaxObs, kMaxPrompt)>;
+    LinkStorage<kMaxFrame, chunk_reply_size(kMaxN, kMaxH, kMaxA), batch_request_size(kMaxObs, kMaxPrompt, true)>;
 
 // The robot's side: implements PolicyLink. infer() sends one batch request (fragmented)
 // and waits until deadline_us (a budget in microseconds from the call, on the clock

@@ -11,6 +11,12 @@
 // samples one request may ask for; 0 or absent means it does not batch, and the client
 // sends N single requests instead.
 //
+// Reproducible sampling (an extension; openpi's own servers neither send nor read it): a
+// server that says `noise_seed: true` in its metadata reseeds its sampling noise from a
+// request's `noise_seed` (uint) whenever it changes, as the on-board policy does
+// (hal::PolicyRequest::noise_seed). The client sends the key only to such a server, so a
+// bench run through dreamchunk's policy-server draws the chunks `dreamchunk eval` draws.
+//
 // Host/Linux only (built with exceptions inside; msgpack stays out of this header). No
 // function throws: malformed input is caught and returned as kProtocolError.
 #pragma once
@@ -30,6 +36,7 @@ namespace openpi {
 constexpr const char* kKeyState = "observation/state";
 constexpr const char* kKeyPrompt = "prompt";
 constexpr const char* kKeyNumSamples = "num_samples";
+constexpr const char* kKeyNoiseSeed = "noise_seed";
 constexpr const char* kKeyActions = "actions";
 constexpr const char* kKeyServerTiming = "server_timing";
 constexpr const char* kKeyInferMs = "infer_ms";
@@ -39,14 +46,16 @@ constexpr int kMaxNumSamples = 1024;
 constexpr std::size_t kMaxMessageBytes = 64u << 20;
 
 // What the server sends first. Keys: task (str), chunk_length (int; `action_horizon` is
-// read as an alias), action_dim, obs_dim, max_batch (ints). Absent keys stay 0 / empty,
-// unknown keys are ignored (openpi servers send whatever their policy's config holds).
+// read as an alias), action_dim, obs_dim, max_batch (ints), noise_seed (bool). Absent keys
+// stay 0 / empty / false, unknown keys are ignored (openpi servers send whatever their
+// policy's config holds).
 struct Metadata {
   std::string task;
   int chunk_length = 0;  // H
   int action_dim = 0;    // A
   int obs_dim = 0;
   int max_batch = 0;     // the largest num_samples one request may carry; 0 = no batching
+  bool noise_seed = false;  // the server reseeds its sampling noise from a request's noise_seed
 };
 
 // ---------------------------------------------------------------- client side
@@ -57,6 +66,7 @@ struct ObservationMessage {
   int obs_dim = 0;
   const char* prompt = nullptr;  // optional
   int num_samples = 1;
+  std::uint64_t noise_seed = 0;  // 0 leaves the key out
 };
 
 // Clears *out and writes the msgpack bytes. kBadArgument for a negative obs_dim, a null
@@ -93,10 +103,12 @@ struct RequestMessage {
   bool has_prompt = false;
   int num_samples = 1;
   bool has_num_samples = false;
+  std::uint64_t noise_seed = 0;  // 0 when absent
 };
 
-// kProtocolError for a non-map, a missing or malformed state ndarray, a non-str prompt, or
-// a num_samples that is not an int in [1, kMaxNumSamples]; kBadDtype for another dtype;
+// kProtocolError for a non-map, a missing or malformed state ndarray, a non-str prompt, a
+// num_samples that is not an int in [1, kMaxNumSamples] or a noise_seed that is not a
+// non-negative int; kBadDtype for another dtype;
 // kNonFiniteAction never (the observation is passed on as sent).
 PolicyStatus decode_request(const std::uint8_t* bytes, std::size_t size, RequestMessage* out);
 
