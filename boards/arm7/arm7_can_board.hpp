@@ -79,6 +79,11 @@ struct Arm7CanConfig {
   float hold_kd[kMaxMotors] = {};
   GripperScale gripper;
   float limit_margin = panda::kLimitMargin;  // rad inside each joint's range for the task's targets
+  // The stream's velocity and acceleration limits are this share of each joint's dq_max and
+  // ddq_max (0 < scale <= 1): 10 % under the reflex thresholds, as the Panda's own motion
+  // generator runs in the simulation (MotionLimits::spec(0.9)), so the MIT loop's tracking
+  // error does not carry a joint streamed at its limit over it.
+  float motion_scale = 0.9f;
   std::uint32_t stream_period_us = 2000;     // motor rate (500 Hz)
   std::uint32_t task_period_us = 100000;     // task tick (10 Hz)
   int resume_after = 5;                      // healthy cycles in a row before a hold ends
@@ -505,8 +510,8 @@ class Arm7CanBoard {
         l.q_min += c.limit_margin;
         l.q_max -= c.limit_margin;
       }
-      l.dq_max = j.dq_max > 0.0f ? j.dq_max : damiao::motor_limits(j.motor).v_max;
-      l.ddq_max = c.ddq_max[i];
+      l.dq_max = c.motion_scale * (j.dq_max > 0.0f ? j.dq_max : damiao::motor_limits(j.motor).v_max);
+      l.ddq_max = c.motion_scale * c.ddq_max[i];
     }
     return ic;
   }
@@ -517,7 +522,8 @@ class Arm7CanBoard {
     if (config_.arm.joints != kJoints && config_.arm.joints != kJointsWithGripper) return hal::Status::kBadArgument;
     if (interp_.config_error() != firmware::InterpolatorError::kOk) return hal::Status::kBadArgument;
     if (!config_.gripper.valid() || config_.stream_period_us == 0 || config_.task_period_us < config_.stream_period_us ||
-        config_.resume_after < 1 || !(config_.limit_margin >= 0.0f))
+        config_.resume_after < 1 || !(config_.limit_margin >= 0.0f) || !(config_.motion_scale > 0.0f) ||
+        !(config_.motion_scale <= 1.0f))
       return hal::Status::kBadArgument;
     for (int i = 0; i < config_.arm.joints; ++i)
       if (!(config_.hold_kp[i] >= 0.0f) || !(config_.hold_kd[i] >= 0.0f) || !(config_.damping[i] >= 0.0f) ||
@@ -595,6 +601,9 @@ class Arm7CanBoard {
     fault_joint_ = joint;
     healthy_ = 0;
     last_retry_us_ = clock_.now_us();
+    // The target the stream was following is older than the fault: a resume holds where
+    // the hold was until the task commands again (a command during the hold is kept).
+    if (new_hold) have_target_ = false;
     if (f == BoardFault::kOverTemperature) {
       arm_.disable_all();
       ++counters_.disables;

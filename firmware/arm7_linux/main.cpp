@@ -285,6 +285,9 @@ int run(Rig& rig, const dc::ModelView& wm_view) {
   const int max_ticks = o.ticks > 0 ? o.ticks : kMaxTicks;
   for (int t = 0; t < max_ticks; ++t) {
     if (o.ticks == 0 && rig.sensor != nullptr && lfw::all_episodes_done(*rig.sensor)) break;
+    // A board holding after a fault pauses the task; it restarts from the arm's pose once
+    // the board streams again (EpisodeGate::set_paused).
+    gate.set_paused(board.state() == arm7::BoardState::kHolding || board.state() == arm7::BoardState::kDisabled);
     if (o.lockstep) lfw::lockstep_wait(source, clock, deadline_us, &lockstep_waits, &lockstep_timeouts);
     const Status s = loop.tick();
     if (!loop.acted()) board.hold();  // no action: brake along the interpolator and stay
@@ -348,11 +351,12 @@ int run(Rig& rig, const dc::ModelView& wm_view) {
   std::printf("summary ticks=%d acted=%u hold=%u observe_errors=%u command_errors=%u non_finite=%u switches=%u "
               "swaps=%u late_ticks=%u expired_requests=%u dropped_batches=%u coverage=%.4f episodes_reset=%u "
               "episode_restarts=%u lockstep_waits=%u lockstep_timeouts=%u overruns=%d service_errors=%u "
-              "fault_events=%u final_fault=%s tick_can_us_median=%u tick_can_us_p99=%u",
+              "fault_events=%u paused_ticks=%u task_resumes=%u final_fault=%s tick_can_us_median=%u tick_can_us_p99=%u",
               ticks_run, lc.ticks - lc.hold_ticks, lc.hold_ticks, lc.observe_errors, lc.command_errors,
               lc.non_finite_actions, cyc.switches, cyc.swaps, cyc.late_ticks, cyc.expired_requests, cyc.dropped_batches,
               cyc.coverage_ticks ? cyc.coverage_sum / cyc.coverage_ticks : 0.0, gate.resets(), episode_restarts,
-              lockstep_waits, lockstep_timeouts, overruns, service_errors, fault_events, arm7::board_fault_name(final_fault),
+              lockstep_waits, lockstep_timeouts, overruns, service_errors, fault_events, gate.paused_ticks(), gate.resumes(),
+              arm7::board_fault_name(final_fault),
               lfw::percentile(g_tick_us, ticks_run, 0.5), lfw::percentile(g_tick_us, ticks_run, 0.99));
   lfw::print_policy_counters(g_channel.counters(), g_channel.requests_served());
   g_sources.print_counters();

@@ -393,7 +393,7 @@ int run(const Rig& rig, const dc::ModelView& wm_view) {
   for (int j = 0; j < kJ; ++j) q_min[j] = q_max[j] = so101::So101Board::counts_to_rad(cal.joint[j], rig.start[j]);
   std::uint64_t deadline = clock.now_us();
   int lost_in_a_row = 0, overruns = 0, exit_code = kExitOk, ticks_run = 0;
-  std::uint32_t lockstep_waits = 0, lockstep_timeouts = 0, hold_writes = 0, resets_seen = 0;
+  std::uint32_t lockstep_waits = 0, lockstep_timeouts = 0, hold_writes = 0, hold_locks = 0, resets_seen = 0;
   const int max_ticks = o.ticks > 0 ? o.ticks : kMaxTicks;
   for (int t = 0; t < max_ticks; ++t) {
     if (o.ticks == 0 && rig.sensor != nullptr && all_episodes_done(*rig.sensor)) break;
@@ -407,17 +407,21 @@ int run(const Rig& rig, const dc::ModelView& wm_view) {
       board.forget_command();
     }
     if (!loop.acted()) {
-      // No action this tick: the servos keep their goal. In real time it is re-sent, so
-      // every tick ends with one sync write (a servo that rebooted gets its goal back). In
-      // lockstep nothing is written, as dreamchunk eval's board writes nothing: the
-      // emulator counts the tick's period at the next tick's read (docs/hil.md, "Time").
-      // A tick whose read failed still writes, or the emulator would take the next read
-      // for a retry of this one.
-      if (!o.lockstep || s != Status::kOk) {
-        const Status h = board.hold();
+      // No action this tick: the servos keep their goal, and every tick still ends with one
+      // sync write. In real time the goal is re-sent (a servo that rebooted gets it back).
+      // In lockstep the goals are left as they are, as dreamchunk eval's board writes
+      // nothing: the write is the EEPROM lock, already set (a no-op on a servo), which ends
+      // the emulator's tick without new goals (docs/hil.md, "Time").
+      Status h;
+      if (o.lockstep) {
+        static const std::uint8_t kLocked[kJ] = {1, 1, 1, 1, 1, 1};
+        h = bus.sync_write(fe::reg::kLock, 1, cal.ids, kJ, kLocked);
+        ++hold_locks;
+      } else {
+        h = board.hold();
         ++hold_writes;
-        if (s == Status::kOk) s = h;
       }
+      if (s == Status::kOk) s = h;
     }
     ++ticks_run;
     g_cycle_us[t] = timed.read_us + timed.write_us;
@@ -465,11 +469,11 @@ int run(const Rig& rig, const dc::ModelView& wm_view) {
   const dc::firmware::LoopCounters& lc = loop.counters();
   const so101::BoardCounters& bc = board.counters();
   const dc::CycleCounters& cyc = cycle.counters();
-  std::printf("summary ticks=%d acted=%u hold=%u hold_writes=%u observe_errors=%u command_errors=%u clamped_commands=%u "
+  std::printf("summary ticks=%d acted=%u hold=%u hold_writes=%u hold_locks=%u observe_errors=%u command_errors=%u clamped_commands=%u "
               "non_finite=%u switches=%u swaps=%u late_ticks=%u expired_requests=%u dropped_batches=%u "
               "coverage=%.4f episodes_reset=%u lockstep_waits=%u lockstep_timeouts=%u motion_rad=%.4f overruns=%d "
               "bus_us_median=%u bus_us_p99=%u",
-              ticks_run, lc.ticks - lc.hold_ticks, lc.hold_ticks, hold_writes, lc.observe_errors, lc.command_errors,
+              ticks_run, lc.ticks - lc.hold_ticks, lc.hold_ticks, hold_writes, hold_locks, lc.observe_errors, lc.command_errors,
               bc.clamped_commands, lc.non_finite_actions + bc.non_finite_commands, cyc.switches, cyc.swaps,
               cyc.late_ticks, cyc.expired_requests, cyc.dropped_batches,
               cyc.coverage_ticks ? cyc.coverage_sum / cyc.coverage_ticks : 0.0, gate.resets(), lockstep_waits,

@@ -367,11 +367,13 @@ void ServoEmulator::handle(const fe::Packet& p, std::uint64_t t_us) {
       if (len < 1) return;
       for (int off = 2; off + len + 1 <= p.count; off += len + 1)
         for (Servo* s : live(servos_with_id(p.params[off]))) store(*s, static_cast<std::uint8_t>(addr), p.params + off + 1, len);
+      presents_intact_ = true;  // the tick is over: the next read of all servos starts one
       if (addr <= fe::reg::kGoalPosition + 1 && addr + len > fe::reg::kGoalPosition) {
-        presents_intact_ = true;   // the tick is over: the next read of all servos starts one
         physics_->goals_synced();  // lockstep: one control period
-        for (Servo& s : servos_) refresh_present(s);
+      } else {
+        physics_->synced_without_goals();  // lockstep: a tick without an action, one period
       }
+      for (Servo& s : servos_) refresh_present(s);
       return;
     }
     case fe::Instruction::kSyncRead: {

@@ -41,6 +41,9 @@ class ServoPhysics {
   virtual void step(double dt) = 0;
   // A sync write that set goal positions has been applied to every servo it lists.
   virtual void goals_synced() {}
+  // A sync write of other registers only (no goal positions): in lockstep, the end of a
+  // tick without an action (dreamchunk-so101 --lockstep writes the EEPROM lock, already set).
+  virtual void synced_without_goals() {}
   // A sync read of the present positions is about to be answered (after this call the
   // emulator refreshes every register from readout()). new_tick: it lists every servo
   // and the previous one was answered in full, so it is not a driver's retry.

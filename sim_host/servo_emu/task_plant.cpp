@@ -135,6 +135,19 @@ void TaskPlant::goals_synced() {
   run_period();
 }
 
+void TaskPlant::synced_without_goals() {
+  // A tick without an action: the servos keep their goals (no new goal, no action noise
+  // drawn), as dreamchunk eval's board writes nothing, and the period runs.
+  if (state_ != EpisodeState::kRunning || !cfg_.lockstep) return;
+  if (!tick_open_) {
+    ++counters_.extra_goal_syncs;
+    return;
+  }
+  tick_open_ = false;
+  ++counters_.hold_syncs;
+  run_period();
+}
+
 void TaskPlant::run_period() {
   task_->advance();
   ++step_;
@@ -167,14 +180,9 @@ void TaskPlant::presents_requested(bool new_tick) {
     publish_frame();
     return;
   }
-  // Lockstep: a tick whose firmware wrote no goals (a tick without an action: the servos
-  // keep their goals, as dreamchunk eval's board writes nothing) is a period too, simulated
-  // now, before this tick's state is read.
-  if (cfg_.lockstep && state_ == EpisodeState::kRunning && tick_open_) {
-    ++counters_.ticks_without_goals;
-    tick_open_ = false;
-    run_period();
-  }
+  // Lockstep: a tick that no sync write ended simulates nothing (dreamchunk-so101 ends every
+  // tick with one: its goals, or on a tick without an action the EEPROM lock).
+  if (cfg_.lockstep && state_ == EpisodeState::kRunning && tick_open_) ++counters_.ticks_without_goals;
   tick_open_ = false;
   if (ended(state_) && reported_) {
     if (episode_ + 1 >= cfg_.episodes) {
@@ -237,6 +245,7 @@ std::string TaskPlant::summary_json() const {
   j["periods"] = counters_.periods;
   j["frames"] = counters_.frames;
   j["frozen_goal_syncs"] = counters_.frozen_goal_syncs;
+  j["hold_syncs"] = counters_.hold_syncs;
   j["ticks_without_goals"] = counters_.ticks_without_goals;
   j["retried_reads"] = counters_.retried_reads;
   j["extra_goal_syncs"] = counters_.extra_goal_syncs;

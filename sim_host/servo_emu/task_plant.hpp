@@ -49,8 +49,9 @@ struct TaskPlantCounters {
   std::uint64_t periods = 0;            // control periods simulated
   std::uint64_t frames = 0;             // side-channel frames built (one per sync read of present positions)
   std::uint64_t frozen_goal_syncs = 0;  // sync writes of goals while not running (ignored by the physics)
-  std::uint64_t ticks_without_goals = 0; // lockstep: a tick (sync read) with no sync write of goals before the next
-  std::uint64_t extra_goal_syncs = 0;   // lockstep: a further sync write of goals in the same tick
+  std::uint64_t hold_syncs = 0;         // lockstep: ticks ended by a sync write without goals (a period, the goals kept)
+  std::uint64_t ticks_without_goals = 0; // lockstep: a tick (sync read) that no sync write ended (its period never ran)
+  std::uint64_t extra_goal_syncs = 0;   // lockstep: a further sync write (of goals or not) in the same tick
   std::uint64_t retried_reads = 0;      // sync reads of present positions that were a driver's retry
   std::uint64_t task_clamped_goals = 0; // goals outside the simulated board's range, clamped as it clamps
   std::uint64_t config_mismatches = 0;  // servos whose gain/profile registers differ from the task's at an episode start
@@ -72,6 +73,7 @@ class TaskPlant final : public ServoPhysics {
   ServoReadout readout(int index) const override;
   void step(double dt) override;
   void goals_synced() override;
+  void synced_without_goals() override;
   void presents_requested(bool new_tick) override;
 
   // Receives every side-channel frame as it is built (before the sync read's replies).

@@ -242,9 +242,17 @@ TEST_CASE("arm7 can board: names, presets, rates") {
   CHECK(c8.arm().exchange_wire_time_ns(8) == 16u * 135000u);
   CHECK(c8.sub_steps_per_tick() == 40);
 
-  // The interpolator carries the board's limits: SPEC section 6 minus the margin.
+  // The interpolator carries the board's limits: SPEC section 6 minus the margin, velocity
+  // and acceleration at motion_scale (0.9) of the reflex thresholds.
   const auto& ic = b.interpolator().config();
-  CHECK(ic.joint[1].ddq_max == 7.5f);
+  CHECK(ic.joint[1].ddq_max == doctest::Approx(0.9f * 7.5f));
+  CHECK(ic.joint[0].dq_max == doctest::Approx(0.9f * 2.175f));
+  CHECK(ic.joint[6].dq_max == doctest::Approx(0.9f * 2.61f));
+  Arm7CanConfig bad = fd_panda();
+  bad.motion_scale = 1.5f;
+  CHECK(Arm7CanBoard(bus, clock, bad).config_status() == Status::kBadArgument);
+  bad.motion_scale = 0.0f;
+  CHECK(Arm7CanBoard(bus, clock, bad).config_status() == Status::kBadArgument);
   CHECK(ic.joint[3].q_max == doctest::Approx(-0.0698f - 0.005f));
   CHECK(ic.joint[7].q_max == kPandaGripperQOpen);  // the gripper motor: its own range, no margin
 
@@ -452,6 +460,43 @@ TEST_CASE("arm7 can board: a silent joint -> named fault and safe hold -> recove
   REQUIRE(p.run(100) == Status::kOk);
   CHECK(b.arm().last_command(1).q == doctest::Approx(action[1]).epsilon(1e-5));
   CHECK(b.observe(obs) == Status::kOk);
+}
+
+TEST_CASE("arm7 can board: a resume holds where the hold was; the target from before the fault is dropped") {
+  FakeClock clock;
+  FakeCanBus bus(clock);
+  const Arm7CanConfig c = fd_panda();
+  bus.add_motors(c.arm);
+  place(bus, c);
+  Arm7CanBoard b(bus, clock, c);
+  REQUIRE(b.start() == Status::kOk);
+  float obs[16];
+  REQUIRE(b.observe(obs) == Status::kOk);
+  float action[kCanActionDim];
+  for (int i = 0; i < 8; ++i) action[i] = obs[i];
+  action[1] += 0.4f;  // a long move, cut short by the fault
+  REQUIRE(b.command(action) == Status::kOk);
+  Pacer p{clock, b};
+  REQUIRE(p.run(20) == Status::kOk);
+  bus.motors[2].silent = true;
+  (void)p.run(3);
+  REQUIRE(b.state() == BoardState::kHolding);
+  const float held = b.hold_position(1);
+  CHECK(held < action[1] - 0.1f);
+  (void)p.run(10);
+  bus.motors[2].silent = false;
+  (void)p.run(c.resume_after);
+  REQUIRE(b.state() == BoardState::kRunning);
+  REQUIRE(p.run(200) == Status::kOk);
+  // No command came during the hold: the stream stays at the hold, it does not finish the
+  // old move (the task restarts from the arm's pose, EpisodeGate::set_paused).
+  CHECK(b.arm().last_command(1).q == doctest::Approx(held).epsilon(1e-5));
+  CHECK(b.arm().last_command(1).dq == 0.0f);
+  // The next command moves it again.
+  action[1] = held + 0.05f;
+  REQUIRE(b.command(action) == Status::kOk);
+  REQUIRE(p.run(200) == Status::kOk);
+  CHECK(b.arm().last_command(1).q == doctest::Approx(action[1]).epsilon(1e-5));
 }
 
 TEST_CASE("arm7 can board: a motor over-temperature disables every motor until it has cooled") {

@@ -129,6 +129,11 @@ struct Rig {
     board = std::make_unique<so101::So101Board>(*bus, sensor.get(), cal);
     obs_dim = board->observation_dim();
   }
+  // dreamchunk-so101 --lockstep's write on a tick without an action.
+  void lock() {
+    const std::uint8_t one[6] = {1, 1, 1, 1, 1, 1};
+    REQUIRE(bus->sync_write(fe::reg::kLock, 1, board->calibration().ids, 6, one) == hal::Status::kOk);
+  }
   // configure, read, hold, torque on: what the firmware does before its loop.
   void bring_up() {
     const so101::Calibration& cal = board->calibration();
@@ -152,7 +157,9 @@ struct Rig {
     float a[6];
     if (action(obs, a)) {
       board->command(a);
-    }  // no action: nothing written, as dreamchunk-so101 --lockstep (the next read runs the period)
+    } else {
+      lock();  // no action: as dreamchunk-so101 --lockstep, the EEPROM lock ends the tick, goals kept
+    }
   }
 };
 
@@ -188,25 +195,29 @@ TEST_CASE("lockstep: one control period per firmware tick, the arm is the task's
   CHECK(rig.plant->state() == EpisodeState::kRunning);
   // The registers show the task's servos.
   for (int i = 0; i < 6; ++i) CHECK(rig.emu->present_position(i) == rig.plant->task().plant().servo(i).present_position());
-  // A tick without an action writes nothing: its period runs at the next tick's read,
-  // before that read's state is taken, so the firmware sees what eval's board sees.
+  // Reads alone simulate nothing (a read of every servo again, as a driver that timed out
+  // re-reads, is no period); a tick without an action ends with the EEPROM lock: a period,
+  // the goals kept, no action noise drawn.
+  rig.board->observe(obs);
   rig.board->observe(obs);
   CHECK(rig.plant->counters().periods == 5);
-  const double before = rig.plant->task().time();
-  rig.board->observe(obs);
-  CHECK(rig.plant->counters().periods == 6);
   CHECK(rig.plant->counters().ticks_without_goals == 1);
-  CHECK(rig.plant->task().time() == doctest::Approx(before + period));
-  // A driver's retry (a read of some servos only) is not a new tick.
-  const std::uint8_t first = 1;
-  std::uint16_t one = 0;
-  rig.bus->read_positions(&first, 1, &one);
+  const double before = rig.plant->task().time();
+  std::uint16_t goals[6];
+  for (int i = 0; i < 6; ++i) goals[i] = rig.plant->task().plant().servo(i).goal_position();
+  rig.lock();
   CHECK(rig.plant->counters().periods == 6);
-  rig.board->hold();  // the tick's write: its period
+  CHECK(rig.plant->counters().hold_syncs == 1);
+  CHECK(rig.plant->task().time() == doctest::Approx(before + period));
+  for (int i = 0; i < 6; ++i) CHECK(rig.plant->task().plant().servo(i).goal_position() == goals[i]);
+  rig.lock();  // a second write in the same tick: no period, counted
+  CHECK(rig.plant->counters().periods == 6);
+  rig.board->observe(obs);
+  rig.board->hold();  // the goals re-sent: a period
   CHECK(rig.plant->counters().periods == 7);
   rig.board->hold();  // a second write in the same tick: no period, counted
   CHECK(rig.plant->counters().periods == 7);
-  CHECK(rig.plant->counters().extra_goal_syncs == 1);
+  CHECK(rig.plant->counters().extra_goal_syncs == 2);
   CHECK(rig.plant->counters().config_mismatches == 0);  // the firmware set LeRobot's P/I/D: the task's
 }
 
@@ -246,7 +257,8 @@ TEST_CASE("the firmware over the emulated bus sees what the in-process board of 
     for (int k = 0; k < dim; ++k) mismatches += obs[k] != want[k];
   }
   CHECK(mismatches == 0);
-  CHECK(rig.plant->counters().ticks_without_goals == 7);  // t = 0, 3, 10, 17, 24, 31, 38
+  CHECK(rig.plant->counters().hold_syncs == 7);  // t = 0, 3, 10, 17, 24, 31, 38
+  CHECK(rig.plant->counters().ticks_without_goals == 0);
   CHECK(rig.sensor->frame.seed == episode_seed(7, 0));
 }
 

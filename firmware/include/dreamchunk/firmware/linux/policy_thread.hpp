@@ -88,6 +88,11 @@ inline bool all_episodes_done(const Sensor& s) {
 // seeded from the episode's seed as `dreamchunk eval` seeds them (split_seed(seed, 1) for
 // Random Switch, (seed, 2) for the on-board policy's noise), so an on-board bench run
 // draws what eval draws.
+//
+// Paused (the board holds after a fault: set_paused(true)), it gives no action and the
+// cycle does not tick: its pool was planned for a motion the hold stopped. When the pause
+// ends the cycle restarts from the observation of that tick (a fresh request at phase 0),
+// so the task resumes from where the arm is.
 template <class Caps, class Model>
 class EpisodeGate final : public ActionSource {
  public:
@@ -98,24 +103,48 @@ class EpisodeGate final : public ActionSource {
     if (feed_ != nullptr && feed_->have_frame() && (!seen_ || feed_->episode() != episode_)) {
       seen_ = true;
       episode_ = feed_->episode();
-      CycleConfig c = config_;
-      c.seed = split_seed(feed_->seed(), 1);
-      source_.restart(c, model_, split_seed(feed_->seed(), 2));
+      seed_ = feed_->seed();
+      restart();
       ++resets_;
+      stale_ = false;
+    }
+    if (paused_) {
+      ++paused_ticks_;
+      return false;
+    }
+    if (stale_) {
+      restart();
+      ++resumes_;
+      stale_ = false;
     }
     return source_.act(obs, obs_dim, action, action_dim);
   }
+  void set_paused(bool paused) {
+    if (paused && !paused_) stale_ = true;
+    paused_ = paused;
+  }
   std::uint32_t resets() const { return resets_; }
+  std::uint32_t resumes() const { return resumes_; }          // cycle restarts after a pause
+  std::uint32_t paused_ticks() const { return paused_ticks_; }
   std::uint32_t episode() const { return episode_; }
 
  private:
+  void restart() {
+    CycleConfig c = config_;
+    if (seen_) c.seed = split_seed(seed_, 1);
+    source_.restart(c, model_, seen_ ? split_seed(seed_, 2) : 0);
+  }
+
   Source& source_;
   Model* model_;
   CycleConfig config_;
   const Sensor* feed_;
   bool seen_ = false;
+  bool paused_ = false;
+  bool stale_ = false;  // paused since the last restart: restart when the pause ends
+  std::uint64_t seed_ = 0;
   std::uint32_t episode_ = 0;
-  std::uint32_t resets_ = 0;
+  std::uint32_t resets_ = 0, resumes_ = 0, paused_ticks_ = 0;
 };
 
 inline void print_policy_counters(const PolicyCounters& pc, std::uint32_t served) {
