@@ -51,3 +51,10 @@ if(CMAKE_SYSTEM_NAME STREQUAL "Linux" AND NOT DC_BARE_METAL)
   target_compile_definitions(dc_hal_openpi PRIVATE MSGPACK_NO_BOOST)
   target_link_libraries(dc_hal_openpi PUBLIC dc_hal Threads::Threads)
 endif()
+
+# CAN recording and replay in can-utils' log format (RecordingCanBus, CanLogPlayer): every
+# preset; the log file sink (FileCanLogSink) with the other POSIX back ends.
+target_sources(dc_hal PRIVATE src/can/can_recorder.cpp src/can/can_player.cpp)
+if(TARGET dc_hal_posix)
+  target_sources(dc_hal_posix PRIVATE src/posix/file_can_log_sink.cpp)
+endif()

@@ -252,8 +252,12 @@ class BusWatch final : public hal::can::CanBus {
 
   bool bus_off() const { return state_ == hal::can::CanErrorState::kBusOff; }
   hal::can::CanErrorState error_state() const { return state_; }
+  // Error reports (bus, protocol, controller, error passive, bus-off) since the last cycle
+  // every motor answered: while there are any, missing replies are the bus's, not a joint's.
+  bool troubled() const { return troubles_ > 0; }
   // Traffic proves the bus is back (not every back end reports the restart).
   void note_healthy_cycle() {
+    troubles_ = 0;
     if (state_ == hal::can::CanErrorState::kBusOff) {
       ++counters_.bus_off_cleared_by_traffic;
       state_ = hal::can::CanErrorState::kErrorActive;
@@ -271,6 +275,17 @@ class BusWatch final : public hal::can::CanBus {
     }
     const hal::can::CanErrorState before = state_;
     state_ = hal::can::next_error_state(state_, e);
+    // Lost arbitration (normal on a busy bus), warnings, restarts and back-to-active are no
+    // trouble; a failed transmission, a protocol / wiring / ACK error, error passive, an
+    // overflow or bus-off are.
+    using F = hal::can::CanErrorFlag;
+    for (F t : {F::kTxTimeout, F::kRxOverflow, F::kTxOverflow, F::kRxPassive, F::kTxPassive, F::kProtocol,
+                F::kTransceiver, F::kNoAck, F::kBusOff, F::kBusError}) {
+      if (e.has(t)) {
+        ++troubles_;
+        break;
+      }
+    }
     if (e.has(hal::can::CanErrorFlag::kBusOff)) ++counters_.bus_off_events;
     if (e.has(hal::can::CanErrorFlag::kRestarted) || e.has(hal::can::CanErrorFlag::kBackToActive)) ++counters_.restarts;
     if (state_ == hal::can::CanErrorState::kErrorPassive && before != state_) ++counters_.error_passive_events;
@@ -278,6 +293,7 @@ class BusWatch final : public hal::can::CanBus {
 
   hal::can::CanBus& bus_;
   hal::can::CanErrorState state_ = hal::can::CanErrorState::kErrorActive;
+  std::uint32_t troubles_ = 0;
   BusWatchCounters counters_;
 };
 
@@ -564,6 +580,9 @@ class Arm7CanBoard {
     }
     if (watch_.bus_off()) return BoardFault::kBusOff;
     if (s != hal::Status::kOk && s != hal::Status::kTimeout && s != hal::Status::kDeviceFault) return BoardFault::kBusError;
+    // The bus reported errors and a reply is missing: the bus is the cause (an slcan
+    // adapter cannot say bus-off; it refuses frames and reports bus error / error passive).
+    if (!all_answered_ && watch_.troubled()) return BoardFault::kBusError;
     for (int i = 0; i < motors(); ++i) {
       if (arm_.joint(i).silent) {
         *joint = i;

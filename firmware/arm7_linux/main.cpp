@@ -37,7 +37,9 @@
 #include "dreamchunk/firmware/linux/policy_sources.hpp"
 #include "dreamchunk/firmware/linux/policy_thread.hpp"
 #include "dreamchunk/firmware/policy_service.hpp"
+#include "dreamchunk/hal/can/can_recorder.hpp"
 #include "dreamchunk/hal/can/slcan.hpp"
+#include "dreamchunk/hal/posix/file_can_log_sink.hpp"
 #include "dreamchunk/hal/posix/posix_serial.hpp"
 #include "dreamchunk/hal/posix/socketcan.hpp"
 #include "dreamchunk/hal/posix/udp_object_sensor.hpp"
@@ -85,6 +87,7 @@ struct Options : lfw::PolicySourceOptions {
   Method method = Method::kDreamChunk;
   bool quiet = false;
   bool realtime = false;
+  const char* record = nullptr;  // can-utils log of every frame sent and received
 };
 
 void usage(std::FILE* out) {
@@ -110,6 +113,8 @@ void usage(std::FILE* out) {
       "  --reply-margin-us U      a motor reply's deadline beyond its wire time and turnaround (default 1000; an\n"
       "                           emulator on a loaded host needs more: the bench uses 60000)\n"
       "  --no-damping             no extra damping through tau_ff (default: D = 25 Nm s/rad on joints 1-4, 2 on 5-7)\n"
+      "  --record FILE            every frame sent and received, in can-utils' log format with wall-clock times and\n"
+      "                           T / R marks (`candump -l -x`'s lines: log2asc, canplayer and dreamchunk can-play read it)\n"
       "World model:\n"
       "  --wm FILE                JEPA / RSSM float (kinds 1, 2) or int8 (kinds 4, 5)\n");
   lfw::print_policy_source_usage(out);
@@ -151,6 +156,7 @@ int parse_args(int argc, char** argv, Options* o) {
     }
     if (std::strcmp(a, "--can") == 0) o->can = v;
     else if (std::strcmp(a, "--board") == 0) o->board = v;
+    else if (std::strcmp(a, "--record") == 0) o->record = v;
     else if (std::strcmp(a, "--wm") == 0) o->wm = v;
     else if (std::strcmp(a, "--object-sensor") == 0) o->object_sensor = v;
     else if (std::strcmp(a, "--ticks") == 0) o->ticks = std::atoi(v);
@@ -200,6 +206,7 @@ struct Rig {
   const Options* o = nullptr;
   dc::hal::can::CanBus* bus = nullptr;
   dc::hal::can::SlcanBus* slcan = nullptr;  // for its counters
+  dc::hal::can::RecordingCanBus* recorder = nullptr;  // --record
   const dc::hal::Clock* clock = nullptr;
   arm7::Arm7CanConfig config;
   lfw::Sensor* sensor = nullptr;
@@ -279,7 +286,7 @@ int run(Rig& rig, const dc::ModelView& wm_view) {
   const std::uint64_t stream_us = rig.config.stream_period_us;
   std::uint64_t deadline = clock.now_us();
   std::uint32_t lockstep_waits = 0, lockstep_timeouts = 0, service_errors = 0, episode_restarts = 0, fault_events = 0;
-  std::uint32_t resets_seen = 0;
+  std::uint32_t resets_seen = 0, status_polls = 0, missed_seen = 0, cycles_since_poll = 5;
   int ticks_run = 0, overruns = 0;
   arm7::BoardFault last_fault = board.fault();
   const int max_ticks = o.ticks > 0 ? o.ticks : kMaxTicks;
@@ -306,6 +313,20 @@ int run(Rig& rig, const dc::ModelView& wm_view) {
     const std::uint64_t t0 = clock.now_us();
     Status cs = Status::kOk;
     for (int k = 0; k < sub_steps; ++k) {
+      // slcan cannot push its adapter's state: when a motor's reply goes missing, and while
+      // the board holds, ask for it (F, at most every 5 cycles). The reply comes back through
+      // receive() as an error frame the board decodes, so a bus that refuses frames is named
+      // bus_error rather than a silent joint.
+      if (rig.slcan != nullptr && (board.counters().missed_reply_cycles != missed_seen ||
+                                   board.state() != arm7::BoardState::kRunning)) {
+        missed_seen = board.counters().missed_reply_cycles;
+        if (cycles_since_poll >= 5) {
+          rig.slcan->request_status();
+          ++status_polls;
+          cycles_since_poll = 0;
+        }
+      }
+      ++cycles_since_poll;
       const Status r = board.service();
       if (r != Status::kOk) {
         ++service_errors;
@@ -351,16 +372,21 @@ int run(Rig& rig, const dc::ModelView& wm_view) {
   std::printf("summary ticks=%d acted=%u hold=%u observe_errors=%u command_errors=%u non_finite=%u switches=%u "
               "swaps=%u late_ticks=%u expired_requests=%u dropped_batches=%u coverage=%.4f episodes_reset=%u "
               "episode_restarts=%u lockstep_waits=%u lockstep_timeouts=%u overruns=%d service_errors=%u "
-              "fault_events=%u paused_ticks=%u task_resumes=%u final_fault=%s tick_can_us_median=%u tick_can_us_p99=%u",
+              "fault_events=%u paused_ticks=%u task_resumes=%u status_polls=%u final_fault=%s tick_can_us_median=%u tick_can_us_p99=%u",
               ticks_run, lc.ticks - lc.hold_ticks, lc.hold_ticks, lc.observe_errors, lc.command_errors,
               lc.non_finite_actions, cyc.switches, cyc.swaps, cyc.late_ticks, cyc.expired_requests, cyc.dropped_batches,
               cyc.coverage_ticks ? cyc.coverage_sum / cyc.coverage_ticks : 0.0, gate.resets(), episode_restarts,
               lockstep_waits, lockstep_timeouts, overruns, service_errors, fault_events, gate.paused_ticks(), gate.resumes(),
-              arm7::board_fault_name(final_fault),
+              status_polls, arm7::board_fault_name(final_fault),
               lfw::percentile(g_tick_us, ticks_run, 0.5), lfw::percentile(g_tick_us, ticks_run, 0.99));
   lfw::print_policy_counters(g_channel.counters(), g_channel.requests_served());
   g_sources.print_counters();
   print_arm_counters(board);
+  if (rig.recorder != nullptr) {
+    const dc::hal::can::RecordingCounters& rec = rig.recorder->counters();
+    std::printf(" record_lines=%u record_sent=%u record_received=%u record_sink_failures=%u", rec.frames_logged,
+                rec.sent_logged, rec.received_logged, rec.sink_failures);
+  }
   if (rig.slcan != nullptr) {
     const dc::hal::can::SlcanCounters& sc = rig.slcan->slcan_counters();
     std::printf(" slcan_garbage_bytes=%u", sc.garbage_bytes);
@@ -470,6 +496,22 @@ int main(int argc, char** argv) {
   } else {
     std::printf("can: expected slcan:PATH[@BAUD] or socketcan:IFACE, got %s\n", o.can);
     return kExitUsage;
+  }
+  // --record: the recorder sits between the bus and the board, so the log holds exactly
+  // what the board sent and received (error frames and slcan status reports included).
+  static dc::hal::posix::FileCanLogSink record_sink;
+  static std::unique_ptr<dc::hal::can::RecordingCanBus> recorder;
+  if (o.record != nullptr) {
+    if (record_sink.open(o.record) != Status::kOk) {
+      std::printf("can: --record %s: %s\n", o.record, std::strerror(record_sink.last_errno()));
+      return kExitUsage;
+    }
+    dc::hal::can::RecordingConfig rc;
+    rc.epoch_offset_us = dc::hal::posix::realtime_offset_us();
+    rc.mark_direction = true;
+    recorder = std::make_unique<dc::hal::can::RecordingCanBus>(*rig.bus, record_sink, clock, rc);
+    rig.bus = recorder.get();
+    rig.recorder = recorder.get();
   }
   if (timing.use_fd && !rig.bus->fd()) timing.use_fd = false;
   if (o.reply_margin_us >= 0) timing.margin_us = static_cast<std::uint32_t>(o.reply_margin_us);  // the adapter cannot: classic frames

@@ -8,3 +8,5 @@ target_link_libraries(dc_can_emu PUBLIC dc_sim dc_hal dc_hal_posix dc_boards dc_
 
 add_library(dc_can_emu_command STATIC can_emu_command.cpp)
 target_link_libraries(dc_can_emu_command PUBLIC dc_can_emu dc_servo_emu_task CLI11::CLI11)
+# `dreamchunk can-play`: replays a can-utils log onto slcan / SocketCAN (hal::can::CanLogPlayer).
+target_sources(dc_can_emu_command PRIVATE can_play_command.cpp)

@@ -32,3 +32,15 @@ if(NOT CMAKE_CROSSCOMPILING)
   dc_add_doctest(NAME hal_can_posix SOURCES test_can_posix.cpp LIBS dc_hal_posix Threads::Threads TIMEOUT 60)
   target_compile_definitions(hal_can_posix PRIVATE DC_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data")
 endif()
+# CAN recording (RecordingCanBus) and replay (CanLogPlayer) over in-memory buses: every
+# preset. On the host also the log file sink against log2asc, the sample log file, and
+# `dreamchunk can-play` end to end over a pty pair (DC_DREAMCHUNK; skips if not built).
+if(NOT CMAKE_CROSSCOMPILING)
+  find_package(Threads REQUIRED)
+  dc_add_doctest(NAME hal_can_record SOURCES test_can_record.cpp LIBS dc_hal_posix Threads::Threads TIMEOUT 60)
+  target_compile_definitions(hal_can_record PRIVATE DC_CAN_RECORD_POSIX=1
+                             DC_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data")
+  set_tests_properties(hal_can_record PROPERTIES ENVIRONMENT "DC_DREAMCHUNK=${CMAKE_BINARY_DIR}/sim_host/dreamchunk")
+else()
+  dc_add_doctest(NAME hal_can_record SOURCES test_can_record.cpp LIBS dc_hal)
+endif()

@@ -3,9 +3,15 @@
 # the on-board flow policy and the shipped Panda models, in lockstep.
 #   1. 2 episodes of panda_insert_perturbed: both run (the emulator's results), the firmware
 #      saw both (episodes_reset), no board fault, no CAN reply timeout;
+#      The firmware records the bus (--record): log2asc accepts the log (when can-utils is
+#      installed) and `dreamchunk can-play --fast` replays its frames onto a fresh emulator.
 #   2. --fault-silent 3@1:0.3 on the emulator (silent from 1 s for 0.3 s; without a duration
 #      it never answers again; its motor then reports communication_lost, a motor_fault): the firmware names silent_joint on joint 3, holds
-#      (hold cycles sent), resumes (a recovery) and the episode still runs to its end.
+#      (hold cycles sent), pauses the task, resumes (a recovery, the cycle restarted from the
+#      arm's pose) and the episode still runs to its end.
+#   3. --fault-bus-off 1:0.05 (a burst shorter than the motors' 100 ms TIMEOUT): the slcan
+#      adapter refuses frames; the firmware names bus_error (it polls the adapter's status while
+#      holding), holds, resumes, and the episode runs to its end.
 # Usage: arm7_over_pty.sh DREAMCHUNK DREAMCHUNK_ARM7 SOURCE_DIR WORK_DIR
 set -uo pipefail
 D=$1 FW=$2 SRC=$3 OUT=$4
@@ -34,7 +40,7 @@ run() {
   port=$(sed -n 2p "$OUT/$name.emu.out")
   timeout 240 "$FW" --can "slcan:$pty" --board panda --wm "$M/lewm.dcm" --policy "$M/policy.dcm" \
     --object-sensor "udp:127.0.0.1:$port" --lockstep --ticks 0 --stream-hz 500 --reply-margin-us 60000 --quiet \
-    > "$OUT/$name.fw.out" 2>&1
+    --record "$OUT/$name.fw.log" > "$OUT/$name.fw.out" 2>&1
   local rc=$?
   wait "$emu" || true
   [ "$rc" -eq 0 ] || { tail -n 5 "$OUT/$name.fw.out"; fail "$name: the firmware exited $rc"; }
@@ -53,6 +59,33 @@ run clean 2
 [ "$(field clean stream_cycles)" -gt 2000 ] || fail "clean: only $(field clean stream_cycles) stream cycles"
 echo "clean: $(num clean episodes) episodes, $(num clean successes) successes, $(field clean ticks) ticks," \
   "$(field clean stream_cycles) stream cycles, faults 0"
+lines=$(wc -l < "$OUT/clean.fw.log")
+[ "$lines" -eq "$(field clean record_lines)" ] || fail "clean: the log has $lines lines, the firmware logged $(field clean record_lines)"
+[ "$(field clean record_sent)" -gt 2000 ] || fail "clean: only $(field clean record_sent) frames sent in the log"
+[ "$(field clean record_sink_failures)" = 0 ] || fail "clean: record sink failures"
+grep -q '^([0-9]*\.[0-9]\{6\}) can0 001#[0-9A-F]\{16\} T$' "$OUT/clean.fw.log" || fail "clean: no MIT command to motor 1 in the log"
+grep -q '^([0-9]*\.[0-9]\{6\}) can0 011#[0-9A-F]\{16\} R$' "$OUT/clean.fw.log" || fail "clean: no reply of motor 1 in the log"
+if command -v log2asc > /dev/null; then
+  log2asc -I "$OUT/clean.fw.log" -O "$OUT/clean.fw.asc" can0 > "$OUT/log2asc.out" 2>&1 || fail "log2asc refused the log"
+  ! grep -qi incorrect "$OUT/log2asc.out" || fail "log2asc: $(head -n 3 "$OUT/log2asc.out")"
+  [ "$(grep -c ' Tx \| Rx ' "$OUT/clean.fw.asc")" -ge "$lines" ] || fail "log2asc kept fewer frames than the log has"
+  echo "clean: log2asc took the firmware's log ($lines frames)"
+else
+  echo "clean: log2asc not installed (can-utils): the log's format is checked by hal_can_record"
+fi
+# The firmware's own commands, replayed at top speed onto a fresh emulator (no task).
+head -n 2000 "$OUT/clean.fw.log" > "$OUT/replay.log"
+"$D" can-emu --linger-s 0 > "$OUT/replay.emu.out" 2> "$OUT/replay.emu.err" &
+replay_emu=$!
+pids+=($replay_emu)
+for _ in $(seq 200); do [ -s "$OUT/replay.emu.out" ] && break; sleep 0.05; done
+"$D" can-play "$OUT/replay.log" --slcan "$(sed -n 1p "$OUT/replay.emu.out")" --direction T --fast \
+  > "$OUT/replay.out" 2>&1 || fail "can-play: $(tail -n 3 "$OUT/replay.out")"
+kill "$replay_emu" 2> /dev/null || true
+sent=$(tr ' ' '\n' < "$OUT/replay.out" | sed -n 's/^sent=//p' | head -n 1)
+want=$(grep -c ' T$' "$OUT/replay.log")
+[ "$sent" = "$want" ] || fail "can-play sent $sent of the log's $want frames: $(cat "$OUT/replay.out")"
+echo "replay: can-play sent the log's $sent commands onto can-emu"
 
 run silent 1 --fault-silent 3@1:0.3
 grep -q '^fault silent_joint joint=3 ' "$OUT/silent.fw.out" || fail "silent: no silent_joint fault named on joint 3: $(grep -E '^(fault|resumed)' "$OUT/silent.fw.out")"
@@ -62,6 +95,15 @@ grep -q '^resumed after ' "$OUT/silent.fw.out" || fail "silent: the stream did n
 [ "$(field silent board_recoveries)" -ge 1 ] || fail "silent: no recovery"
 [ "$(field silent final_fault)" = none ] || fail "silent: ends in $(field silent final_fault)"
 [ "$(num silent episodes)" = 1 ] || fail "silent: the episode did not run to its end"
+[ "$(field silent task_resumes)" -ge 1 ] || fail "silent: the task was not restarted after the hold"
 echo "silent: $(grep -E '^(fault|resumed)' "$OUT/silent.fw.out" | tr '\n' ';') hold_cycles=$(field silent hold_cycles)" \
-  "recoveries=$(field silent board_recoveries)"
+  "recoveries=$(field silent board_recoveries) paused_ticks=$(field silent paused_ticks)"
+
+run busoff 1 --fault-bus-off 1:0.05
+grep -q '^fault bus_error ' "$OUT/busoff.fw.out" || fail "busoff: no bus_error named: $(grep -E '^(fault|resumed)' "$OUT/busoff.fw.out")"
+grep -q '^resumed after ' "$OUT/busoff.fw.out" || fail "busoff: the stream did not resume"
+[ "$(field busoff board_recoveries)" -ge 1 ] || fail "busoff: no recovery"
+[ "$(field busoff final_fault)" = none ] || fail "busoff: ends in $(field busoff final_fault)"
+[ "$(num busoff episodes)" = 1 ] || fail "busoff: the episode did not run to its end"
+echo "busoff: $(grep -E '^(fault|resumed)' "$OUT/busoff.fw.out" | tr '\n' ';') status_polls=$(field busoff status_polls)"
 echo PASS
