@@ -1,11 +1,11 @@
 # Firmware: the thin application wiring a board to the core.
 add_library(dc_boards INTERFACE)
 target_include_directories(dc_boards INTERFACE ${PROJECT_SOURCE_DIR}/boards)
-target_link_libraries(dc_boards INTERFACE dc_hal)
+target_link_libraries(dc_boards INTERFACE dc_core dc_hal)
 
 add_library(dc_firmware INTERFACE)
 target_include_directories(dc_firmware INTERFACE ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(dc_firmware INTERFACE dc_hal dc_boards)
+target_link_libraries(dc_firmware INTERFACE dc_core dc_hal dc_boards)
 
 # SO-101 footprint probe: the runtime at SO-101 capacities, run for 10 s of ticks.
 if(DC_BARE_METAL)

@@ -14,6 +14,7 @@
 #   --latency-ms X --latency-per-candidate-ms Y   latency the policy server adds (remote VLA)
 #   --simulated-latency   the firmware counts each batch's round trip as simulated time
 #                    (dreamchunk-so101 --lockstep --simulated-latency, docs/deployment.md)
+#   --safety-filter  the firmware's safety filter on, in the firmware and in eval alike
 #   --aarch64        run the aarch64 build of the firmware under qemu-aarch64
 #   --wall-clock     real time at 30 Hz instead of lockstep
 #   --no-eval        skip the in-process eval
@@ -23,7 +24,7 @@ cd "$(dirname "$0")/.."
 K=${1:?usage: scripts/bench_hil.sh K [options]}
 shift
 source=openpi task=so101_pick_insert n=10 seed=1 sigma=0.2 backlash=1 delay=1 horizon=30 method=dreamchunk wm=
-latency=0 latency_n=0 simulated=() aarch64=0 wall=0 eval=1 out=build/hil
+latency=0 latency_n=0 simulated=() aarch64=0 wall=0 eval=1 out=build/hil safety=()
 while [ $# -gt 0 ]; do
   case $1 in
     --source) source=$2; shift 2 ;;
@@ -40,6 +41,7 @@ while [ $# -gt 0 ]; do
     --latency-per-candidate-ms) latency_n=$2; shift 2 ;;
     --simulated-latency) simulated=(--simulated-latency); shift ;;
     --aarch64) aarch64=1; shift ;;
+    --safety-filter) safety=(--safety-filter); shift ;;
     --wall-clock) wall=1; shift ;;
     --no-eval) eval=0; shift ;;
     --out) out=$2; shift 2 ;;
@@ -68,6 +70,7 @@ fw=("$host_dir/firmware/so101_linux/dreamchunk-so101")
 mkdir -p "$out"
 tag=${task}_${source}_${method}_n${n}_d${delay}_seed${seed}_k${K}
 [ "$aarch64" = 1 ] && tag=${tag}_aarch64
+[ ${#safety[@]} -gt 0 ] && tag=${tag}_safety
 pids=()
 cleanup() { for p in "${pids[@]}"; do kill "$p" 2> /dev/null || true; done; }
 trap cleanup EXIT
@@ -118,7 +121,7 @@ start=$(date +%s.%N)
 set +e
 "${fw[@]}" --port "$pty" --calibration "$out/$tag.calibration.json" --wm "$wm" "${policy[@]}" \
   --object-sensor "udp:127.0.0.1:$sensor" --method "$method" --candidates "$n" --delay "$delay" --horizon "$horizon" \
-  "${pacing[@]}" --ticks 0 --quiet --timeout-margin-us 20000 > "$out/$tag.firmware.out" 2>&1
+  "${pacing[@]}" "${safety[@]}" --ticks 0 --quiet --timeout-margin-us 20000 > "$out/$tag.firmware.out" 2>&1
 fw_rc=$?
 set -e
 wall_s=$(awk -v a="$start" -v b="$(date +%s.%N)" 'BEGIN { printf "%.1f", b - a }')
@@ -145,7 +148,7 @@ printf '  HIL   success %s/%s = %.3f [%.3f, %.3f]  (%s ticks in %s s = %s ticks/
   "$(field round_trip_us_max)" "$(field late_ticks)" "$(field stale_batches)" "$(field lockstep_waits)"
 if [ "$eval" = 1 ]; then
   $D eval --task "$task" --method "$method" --n "$n" --delay "$delay" --horizon "$horizon" --sigma "$sigma" --backlash-deg "$backlash" \
-    --wm-file "$wm" $int8 --episodes "$K" --seed "$seed" --json > "$out/$tag.eval.json" 2> /dev/null
+    --wm-file "$wm" $int8 "${safety[@]}" --episodes "$K" --seed "$seed" --json > "$out/$tag.eval.json" 2> /dev/null
   ev_s=$(num successes "$out/$tag.eval.json")
   ev_lo=$(num ci_low "$out/$tag.eval.json")
   ev_hi=$(num ci_high "$out/$tag.eval.json")

@@ -16,6 +16,7 @@
 
 #include "dreamchunk/hal/joint_bus.hpp"
 #include "dreamchunk/hal/object_sensor.hpp"
+#include "dreamchunk/safety_filter.hpp"
 
 namespace dc {
 namespace boards {
@@ -29,6 +30,37 @@ constexpr float kQMin[kJoints] = {-2.8973f, -1.7628f, -2.8973f, -3.0718f, -2.897
 constexpr float kQMax[kJoints] = {2.8973f, 1.7628f, 2.8973f, -0.0698f, 2.8973f, 3.7525f, 2.8973f};
 constexpr float kLimitMargin = 0.005f;   // rad inside the SPEC range
 constexpr float kGripperMax = 0.08f;     // m, Franka Hand maximum opening
+// SPEC section 6: velocity (rad/s), acceleration (rad/s^2) and jerk (rad/s^3) limits.
+constexpr float kDqMax[kJoints] = {2.175f, 2.175f, 2.175f, 2.175f, 2.61f, 2.61f, 2.61f};
+constexpr float kDdqMax[kJoints] = {15.0f, 7.5f, 10.0f, 12.5f, 15.0f, 20.0f, 20.0f};
+constexpr float kDddqMax[kJoints] = {7500.0f, 3750.0f, 5000.0f, 6250.0f, 7500.0f, 10000.0f, 10000.0f};
+// The gripper width as the safety filter's 8th joint: 0.1 m/s (franka::Gripper's usual
+// move speed; the hand's own limit), 1 m/s^2 (ours: SPEC gives none), no jerk limit.
+constexpr float kGripperSpeedMax = 0.1f;
+constexpr float kGripperAccelMax = 1.0f;
+
+// The safety filter's limits for this board's actions at the task period dt: the joints'
+// range shrunk by the margin (what command() clamps to) with SPEC's velocity, acceleration
+// and jerk limits; the width 0 .. 0.08 m.
+inline SafetyFilter<kActionDim>::Config safety_config(float dt_s) {
+  SafetyFilter<kActionDim>::Config c;
+  c.joints = kActionDim;
+  c.dt_s = dt_s;
+  for (int i = 0; i < kJoints; ++i) {
+    SafetyJointLimits& l = c.joint[i];
+    l.q_min = kQMin[i] + kLimitMargin;
+    l.q_max = kQMax[i] - kLimitMargin;
+    l.dq_max = kDqMax[i];
+    l.ddq_max = kDdqMax[i];
+    l.dddq_max = kDddqMax[i];
+  }
+  SafetyJointLimits& w = c.joint[kJoints];
+  w.q_min = 0.0f;
+  w.q_max = kGripperMax;
+  w.dq_max = kGripperSpeedMax;
+  w.ddq_max = kGripperAccelMax;
+  return c;
+}
 
 // The hand: a separate device on the real robot (franka::Gripper).
 class PandaGripper {

@@ -8,6 +8,7 @@
 
 #include "dreamchunk/hal/object_sensor.hpp"
 #include "dreamchunk/hal/servo_bus.hpp"
+#include "dreamchunk/safety_filter.hpp"
 #include "so101/so101_caps.hpp"
 
 namespace dc {
@@ -112,6 +113,25 @@ class So101Board {
 
   const BoardCounters& counters() const { return counters_; }
   const Calibration& calibration() const { return cal_; }
+
+  // The safety filter's limits at the task period dt: each joint's calibrated range (in
+  // rad, what command() clamps to), the STS3215's no-load speed and the profile
+  // acceleration the firmware configures; no jerk limit (the servo's own profile has none).
+  SafetyFilter<kServos>::Config safety_config(float dt_s) const {
+    SafetyFilter<kServos>::Config c;
+    c.joints = kServos;
+    c.dt_s = dt_s;
+    for (int i = 0; i < kServos; ++i) {
+      const float a = counts_to_rad(cal_.joint[i], cal_.joint[i].range_min);
+      const float b = counts_to_rad(cal_.joint[i], cal_.joint[i].range_max);
+      SafetyJointLimits& l = c.joint[i];
+      l.q_min = a < b ? a : b;
+      l.q_max = a < b ? b : a;
+      l.dq_max = kServoMaxSpeedRadS;
+      l.ddq_max = kServoMaxAccelRadS2;
+    }
+    return c;
+  }
 
  private:
   hal::ServoBus& bus_;

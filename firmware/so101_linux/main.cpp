@@ -91,6 +91,7 @@ struct Options : dc::firmware::linux_fw::PolicySourceOptions {
   int ticks = 300;  // 0: until the object sensor reports that the bench's episodes are done
   double rate_hz = so101::kControlHz;
   bool lockstep = false;
+  bool safety_filter = false;  // --safety-filter: the board's motion limits between action and bus
   bool simulated_latency = false;
   int candidates = 10;
   int chunk = so101::kChunkLength;
@@ -141,6 +142,10 @@ void usage(std::FILE* out) {
       "  --delay D                inference delay d in ticks (default 1)\n"
       "  --chunk H                chunk length of remote sources (default 30; --policy takes the file's)\n"
       "  --seed S                 on-board policy / Random Switch seed\n"
+      "Safety:\n"
+      "  --safety-filter          every goal within the calibrated range, the servo's speed (4.71 rad/s) and profile\n"
+      "                           acceleration (39 rad/s^2) as a sequence, whatever the policy sends (off by default for\n"
+      "                           now; dreamchunk eval --safety-filter runs the same filter)\n"
       "Time:\n"
       "  --ticks N                ticks to run (default 300; 0 = until the object sensor reports the episodes done)\n"
       "  --rate-hz R              tick rate, absolute deadlines (default 30); in --lockstep the simulated rate\n"
@@ -168,6 +173,7 @@ int parse_args(int argc, char** argv, Options* o) {
     if (std::strcmp(a, "--no-configure") == 0) { o->configure = false; continue; }
     if (std::strcmp(a, "--realtime") == 0) { o->realtime = true; continue; }
     if (std::strcmp(a, "--lockstep") == 0) { o->lockstep = true; continue; }
+    if (std::strcmp(a, "--safety-filter") == 0) { o->safety_filter = true; continue; }
     if (std::strcmp(a, "--simulated-latency") == 0) { o->simulated_latency = true; continue; }
     if (std::strcmp(a, "--stand-in") == 0) { o->stand_in = true; continue; }
     if ((v = value()) == nullptr) {
@@ -376,6 +382,15 @@ int run(const Rig& rig, const dc::ModelView& wm_view) {
   if (o.lockstep && o.simulated_latency) source.set_lockstep_period_us(static_cast<std::uint32_t>(period_us));
   dc::firmware::linux_fw::EpisodeGate<Caps, Model> gate(source, &model, cc, rig.sensor);
   dc::firmware::ControlLoop<so101::So101Board, so101::kMaxObservation, kJ> loop(board, gate, kJ);
+  if (o.safety_filter) {
+    // The calibrated range, the servo's speed and profile acceleration at the tick rate
+    // (So101Board::safety_config; core/include/dreamchunk/safety_filter.hpp).
+    if (loop.enable_safety(board.safety_config(static_cast<float>(1.0 / o.rate_hz))) != dc::Error::kOk) {
+      std::printf("safety filter: the calibration gives no usable limits (bad_config)\n");
+      return kExitUsage;
+    }
+    gate.set_listener(&loop);
+  }
   std::printf("runtime wm=%s obs=%d latent=%d policy=%s N=%d H=%d s=%d d=%d method=%s pacing=%s\n",
               o.wm ? o.wm : "stand-in", model.obs_dim(), model.latent_dim(), rig.link->name(), cc.candidates,
               cc.chunk_length, cc.execution_horizon, cc.inference_delay,
@@ -406,8 +421,8 @@ int run(const Rig& rig, const dc::ModelView& wm_view) {
       resets_seen = gate.resets();
       board.forget_command();
     }
-    if (!loop.acted()) {
-      // No action this tick: the servos keep their goal, and every tick still ends with one
+    if (!loop.commanded()) {
+      // No command this tick: the servos keep their goal, and every tick still ends with one
       // sync write. In real time the goal is re-sent (a servo that rebooted gets it back).
       // In lockstep the goals are left as they are, as dreamchunk eval's board writes
       // nothing: the write is the EEPROM lock, already set (a no-op on a servo), which ends
@@ -480,6 +495,13 @@ int run(const Rig& rig, const dc::ModelView& wm_view) {
               lockstep_timeouts, static_cast<double>(motion), overruns, percentile(g_cycle_us, ticks_run, 0.5),
               percentile(g_cycle_us, ticks_run, 0.99));
   print_policy_counters(g_channel.counters(), g_channel.requests_served());
+  if (loop.safety_on()) {
+    const dc::SafetyCounters& sf = loop.safety().counters();
+    std::printf(" safety_commands=%u safety_position_clamped=%u safety_velocity_limited=%u "
+                "safety_acceleration_limited=%u safety_braking_ticks=%u safety_non_finite=%u",
+                sf.commands, sf.position_clamped, sf.velocity_limited, sf.acceleration_limited, sf.braking_ticks,
+                sf.non_finite_actions);
+  }
   g_sources.print_counters();
   if (rig.sensor != nullptr) {
     const dc::hal::posix::UdpSensorCounters& sc = rig.sensor->counters();

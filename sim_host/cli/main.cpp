@@ -278,6 +278,9 @@ int main(int argc, char** argv) {
   ev->add_option("--jobs", ec.jobs, "Worker threads (results do not depend on it)")->capture_default_str()->check(CLI::PositiveNumber);
   ev->add_flag("--json", ev_json, "Print one JSON object");
   ev->add_flag("--int8", ec.int8, "Run the int8 world model given by --wm-file (dreamchunk quantize)");
+  ev->add_flag("--safety-filter", ec.safety_filter,
+               "With the firmware's safety filter between action and board (the board's velocity / acceleration / jerk "
+               "limits; core/include/dreamchunk/safety_filter.hpp)");
   ev->callback([&]() {
     if (!known_task(ev_task)) throw CLI::ValidationError("--task", "unknown task " + ev_task);
     if (!parse_eval_method(ev_method, &ec.method)) throw CLI::ValidationError("--method", "naive | dreamchunk | random-switch");
@@ -329,6 +332,14 @@ int main(int argc, char** argv) {
     for (const dc::sim::EvalEpisode& e : r.episode_results)
       per_episode.push_back({{"index", e.index}, {"seed", e.seed}, {"success", e.success}, {"failure", e.failure}, {"steps", e.steps}});
     out["episode_results"] = per_episode;
+    out["safety_filter"] = ec.safety_filter;
+    out["safety"] = {{"commands", r.safety.commands},
+                     {"position_clamped", r.safety.position_clamped},
+                     {"velocity_limited", r.safety.velocity_limited},
+                     {"acceleration_limited", r.safety.acceleration_limited},
+                     {"not_reached", r.safety.not_reached},
+                     {"braking_ticks", r.safety.braking_ticks},
+                     {"non_finite_actions", r.safety.non_finite_actions}};
     if (ev_json) {
       std::cout << out.dump() << std::endl;
     } else {

@@ -34,6 +34,16 @@ double us_since(Clock::time_point t0) { return std::chrono::duration<double, std
 
 struct Totals {
   std::vector<EvalEpisode> episodes;
+  SafetyCounters safety;
+  void add_safety(const SafetyCounters& c) {
+    safety.commands += c.commands;
+    safety.non_finite_actions += c.non_finite_actions;
+    safety.position_clamped += c.position_clamped;
+    safety.velocity_limited += c.velocity_limited;
+    safety.acceleration_limited += c.acceleration_limited;
+    safety.not_reached += c.not_reached;
+    safety.braking_ticks += c.braking_ticks;
+  }
   int successes = 0, steps = 0;
   std::map<std::string, int> failures;
   std::map<std::string, int> failure_details;  // "failure: detail", when the task gives one
@@ -42,6 +52,7 @@ struct Totals {
   double encode_us = 0.0, end_us = 0.0, policy_ms = 0.0;
   void add(const Totals& o) {
     episodes.insert(episodes.end(), o.episodes.begin(), o.episodes.end());
+    add_safety(o.safety);
     successes += o.successes;
     steps += o.steps;
     for (const auto& f : o.failures) failures[f.first] += f.second;
@@ -145,6 +156,7 @@ bool run_all(const std::string& task_name, const EvalConfig& cfg, const ModelVie
     auto model = std::make_unique<Model>();
     policy::FlowPolicy pol;
     std::unique_ptr<SimTask> task = make_task(task_name);
+    if (task) task->set_safety_filter(cfg.safety_filter);
     Error e = model->bind(wm_view);
     if (e == Error::kOk) e = pol.bind(pol_view);
     if (e != Error::kOk || !task) {
@@ -176,6 +188,8 @@ bool run_all(const std::string& task_name, const EvalConfig& cfg, const ModelVie
       }
       source.finish_episode();
       source.totals_.steps += steps;
+      source.totals_.add_safety(task->safety_counters());
+      task->set_safety_filter(cfg.safety_filter);  // counters from zero for the next episode
       EvalEpisode ep;
       ep.index = i;
       ep.seed = seed;
@@ -296,6 +310,7 @@ bool run_eval(const std::string& task_name, const EvalConfig& cfg, EvalResult* r
   r.ci = wilson95(totals.successes, cfg.episodes);
   r.mean_steps = static_cast<double>(totals.steps) / cfg.episodes;
   r.episode_results = totals.episodes;
+  r.safety = totals.safety;
   std::sort(r.episode_results.begin(), r.episode_results.end(),
             [](const EvalEpisode& a, const EvalEpisode& b) { return a.index < b.index; });
   r.failures = totals.failures;

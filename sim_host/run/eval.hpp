@@ -35,6 +35,9 @@ struct EvalConfig {
   std::string wm_file;      // kind 1 (JEPA: LeWM / EB-JEPA), 2 (RSSM), 4 (int8 JEPA) or 5 (int8 RSSM)
   bool int8 = false;        // the world model must be an integer one, kind 4 or 5 (dreamchunk quantize)
   bool progress = true;
+  // The firmware's safety filter between action and board (--safety-filter). Off by default
+  // for now: every figure in the README was measured without it (issue 17).
+  bool safety_filter = false;
 };
 
 // One episode's outcome, as the HIL emulators record theirs (servo_emu/bench_episodes.hpp),
@@ -68,6 +71,7 @@ struct EvalResult {
   double predictor_steps = 0.0;    // candidate predictor evaluations per tick (counted)
   double policy_ms = 0.0;          // one N-chunk policy sample (the simulated VLA, off-robot)
   int rejected_batches = 0;       // policy batches the cycle refused (non-finite, ...)
+  SafetyCounters safety;          // the safety filter's interventions, summed over the episodes
   int horizon = 0;
   int candidates = 0;
 };

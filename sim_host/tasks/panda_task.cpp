@@ -38,6 +38,7 @@ PandaTask::PandaTask(const PandaTask& other)
       loop_(board_, forward_, kActionDim) {
   mj_copyData(data_.get(), model_.get(), other.data_.get());
   board_.copy_state(other.board_);  // counters and the last command (the fallback of a NaN)
+  set_safety_filter(other.loop_.safety_on());
 }
 
 void PandaTask::home_pose(double* q) const {
@@ -58,6 +59,7 @@ void PandaTask::reset(std::uint64_t seed, const Stochasticity& stochasticity) {
   mj_forward(model_.get(), data_.get());
   arm_.reset(data_.get(), q, 0.08);  // captures the state with the scene in place
   board_.reset();
+  loop_.scene_reset();  // the safety filter starts from the arm's new pose
   sigma_ = stochasticity.sigma;
   noise_.reseed(seed ^ 0xA5A5A5A5A5A5A5A5ULL);
 }

@@ -36,6 +36,13 @@ class PandaTask : public SimTask {
   std::unique_ptr<SimTask> clean_copy() const override;
   const float* last_observation() const override { return loop_.observation(); }
   const float* last_action() const override { return loop_.action(); }
+  void set_safety_filter(bool on) override {
+    if (on) loop_.enable_safety(boards::panda::safety_config(1.0f / static_cast<float>(spec_.control_hz)));
+    else loop_.disable_safety();
+  }
+  SafetyCounters safety_counters() const override {
+    return loop_.safety_on() ? loop_.safety().counters() : SafetyCounters{};
+  }
   double time() const override { return data_->time; }
   TaskStatus status() const override;
   void trace(std::vector<double>* values, std::vector<std::string>* names) const override;

@@ -72,6 +72,7 @@ So101Task::So101Task(const So101Task& other)
       loop_(board_, forward_, kJoints) {
   bus_.copy_noise_state(other.bus_);
   std::memcpy(home_, other.home_, sizeof home_);
+  set_safety_filter(other.loop_.safety_on());
 }
 
 void So101Task::reset(std::uint64_t seed, const Stochasticity& stochasticity) {
@@ -86,6 +87,7 @@ void So101Task::reset(std::uint64_t seed, const Stochasticity& stochasticity) {
   double scale[kJoints];
   for (int i = 0; i < kJoints; ++i) scale[i] = spec_.action_scale[static_cast<std::size_t>(i)];
   bus_.set_action_noise(stochasticity.sigma, scale, seed ^ 0xA5A5A5A5A5A5A5A5ULL);
+  loop_.scene_reset();  // the safety filter starts from the arm's new pose
 }
 
 hal::Status So101Task::control_tick(firmware::ActionSource& source) {

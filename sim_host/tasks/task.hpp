@@ -60,6 +60,12 @@ class SimTask {
   virtual const float* last_action() const = 0;
   // Simulated time, seconds.
   virtual double time() const = 0;
+  // The safety filter between the action and the board (firmware/control_loop.hpp). Off by
+  // default for now (the README's figures were measured without it); off, the board gets
+  // the actions as they come (clamped to its range).
+  virtual void set_safety_filter(bool on) = 0;
+  // Its interventions so far (zeros when off).
+  virtual SafetyCounters safety_counters() const = 0;
   // Quantities for plots: commanded vs measured joint, end effector vs target.
   virtual void trace(std::vector<double>* values, std::vector<std::string>* names) const = 0;
 };

@@ -28,3 +28,6 @@ if(CMAKE_SYSTEM_NAME STREQUAL "Linux")
   find_package(Threads REQUIRED)
   target_link_libraries(core_latest_mailbox PRIVATE Threads::Threads)
 endif()
+
+# The safety filter at the boards' limits (boards/arm7, boards/so101: header constants only).
+dc_add_doctest(NAME core_safety_filter SOURCES test_safety_filter.cpp LIBS dc_core dc_boards TIMEOUT 600)

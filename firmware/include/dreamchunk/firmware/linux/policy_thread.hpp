@@ -107,6 +107,7 @@ class EpisodeGate final : public ActionSource {
       restart();
       ++resets_;
       stale_ = false;
+      if (listener_ != nullptr) listener_->scene_reset();
     }
     if (paused_) {
       ++paused_ticks_;
@@ -116,9 +117,12 @@ class EpisodeGate final : public ActionSource {
       restart();
       ++resumes_;
       stale_ = false;
+      if (listener_ != nullptr) listener_->scene_reset();  // the arm is where the hold left it
     }
     return source_.act(obs, obs_dim, action, action_dim);
   }
+  // Told at every scene reset and resume (the control loop's safety filter restarts there).
+  void set_listener(SceneResetListener* listener) { listener_ = listener; }
   void set_paused(bool paused) {
     if (paused && !paused_) stale_ = true;
     paused_ = paused;
@@ -139,6 +143,7 @@ class EpisodeGate final : public ActionSource {
   Model* model_;
   CycleConfig config_;
   const Sensor* feed_;
+  SceneResetListener* listener_ = nullptr;
   bool seen_ = false;
   bool paused_ = false;
   bool stale_ = false;  // paused since the last restart: restart when the pause ends
