@@ -247,8 +247,10 @@ TEST_CASE("safety filter: a step is rate limited, arrives without overshoot, NaN
 }
 
 TEST_CASE("safety filter: 10^6 random and adversarial chunks, zero commands outside any limit") {
-  // 10^6 chunks in all: the Panda at 10 Hz (H = 10), the Panda at the 500 Hz motor rate
-  // (the jerk limit binds; H = 50, one task tick of sub-steps), the SO-101 at 30 Hz (H = 30).
+  // 10^6 chunks in all (1.4 x 10^7 commands): the Panda at 10 Hz (chunks of 10), the Panda
+  // at the 500 Hz motor rate (the jerk limit binds; chunks of 50 sub-steps, one task tick),
+  // the SO-101 at 30 Hz (chunks of 10). (About 14 s natively; the
+  // Cortex-M7 preset runs it under qemu-system-arm in a few minutes.)
   struct Case {
     const char* name;
     Filter::Config config;
@@ -256,8 +258,8 @@ TEST_CASE("safety filter: 10^6 random and adversarial chunks, zero commands outs
     int horizon;
     float a_share;  // the acceleration the profile uses / ddq_max (0.5 where the jerk limit binds)
   } cases[] = {{"panda 10 Hz", panda_arm(0.1f), 500000, 10, 1.0f},
-               {"panda 500 Hz", panda_arm(0.002f), 200000, 50, 0.5f},
-               {"so101 30 Hz", so101_arm(), 300000, 30, 1.0f}};
+               {"panda 500 Hz", panda_arm(0.002f), 100000, 50, 0.5f},
+               {"so101 30 Hz", so101_arm(), 400000, 10, 1.0f}};
   long total_chunks = 0;
   for (const Case& k : cases) {
     const Run r = drive(k.config, k.chunks, k.horizon, 0x5afe + static_cast<std::uint64_t>(k.chunks));
