@@ -7,13 +7,16 @@
 # beside `dreamchunk eval` on the same seeds and DREAM-Chunk settings.
 #
 # The two differ by the drive: over CAN the joints follow the firmware's 500 Hz MIT
-# commands (kp / kd, the host's damping through tau_ff, the emulator's --gravity-comp),
+# commands (kp / kd, the host's damping and the Panda's gravity torque through tau_ff),
 # in eval they follow the simulated Panda's own controller. Both are reported, not compared.
 #
 # Usage: scripts/bench_can.sh K [options]
 #   --source onboard|openpi   policy source of the firmware (default onboard)
 #   --n N --seed S --delay D --horizon H --method M --wm FILE
 #   --fault ARGS     extra can-emu arguments (e.g. "--fault-silent 3@1:0.3")
+#   --gravity firmware|emulator   who compensates gravity (default firmware: the board's Panda
+#                    model in tau_ff; emulator: dreamchunk-arm7 --no-gravity and the emulator's
+#                    --gravity-comp aid, gravity + Coriolis inside the motors, the old bench)
 #   --no-eval        skip the in-process eval
 #   --out DIR        where the logs and results go (default build/can-bench)
 set -euo pipefail
@@ -21,7 +24,7 @@ cd "$(dirname "$0")/.."
 K=${1:?usage: scripts/bench_can.sh K [options]}
 shift
 task=panda_insert_perturbed
-source=onboard n=10 seed=1 delay=1 horizon=10 method=dreamchunk wm= fault= eval=1 out=build/can-bench
+source=onboard n=10 seed=1 delay=1 horizon=10 method=dreamchunk wm= fault= eval=1 out=build/can-bench gravity=firmware
 while [ $# -gt 0 ]; do
   case $1 in
     --source) source=$2; shift 2 ;;
@@ -32,12 +35,18 @@ while [ $# -gt 0 ]; do
     --method) method=$2; shift 2 ;;
     --wm) wm=$2; shift 2 ;;
     --fault) fault=$2; shift 2 ;;
+    --gravity) gravity=$2; shift 2 ;;
     --no-eval) eval=0; shift ;;
     --out) out=$2; shift 2 ;;
     *) echo "bench_can: unknown option $1" >&2; exit 2 ;;
   esac
 done
 [ -n "$wm" ] || wm=models/$task/lewm.dcm
+case $gravity in
+  firmware) emu_gravity=() fw_gravity=() ;;
+  emulator) emu_gravity=(--gravity-comp) fw_gravity=(--no-gravity) ;;
+  *) echo "bench_can: --gravity firmware | emulator" >&2; exit 2 ;;
+esac
 host_dir=${DC_HOST_BUILD_DIR:-build/host}
 # DC_BENCH_NO_BUILD=1: use the build as it is (the tests do).
 if [ "${DC_BENCH_NO_BUILD:-0}" != 1 ]; then
@@ -49,7 +58,7 @@ D=$host_dir/sim_host/dreamchunk
 FW=$host_dir/firmware/arm7_linux/dreamchunk-arm7
 case $($D info "$wm" | head -n 1) in *int8*) int8=--int8 ;; *) int8= ;; esac
 mkdir -p "$out"
-tag=${task}_${source}_${method}_n${n}_d${delay}_seed${seed}_k${K}
+tag=${task}_${source}_${method}_n${n}_d${delay}_seed${seed}_k${K}_grav-${gravity}
 pids=()
 cleanup() { for p in "${pids[@]}"; do kill "$p" 2> /dev/null || true; done; }
 trap cleanup EXIT
@@ -76,9 +85,10 @@ case $source in
   *) echo "bench_can: --source onboard | openpi" >&2; exit 2 ;;
 esac
 
-# --gravity-comp: the board has no dynamics model, so the emulator adds gravity (docs/can-emu.md).
+# Gravity: the board feeds the Panda's model in tau_ff (--gravity emulator: the emulator's
+# --gravity-comp aid instead, docs/can-emu.md).
 # shellcheck disable=SC2086
-$D can-emu --task "$task" --episodes "$K" --seed "$seed" --gravity-comp --cycle-us 2000 $fault \
+$D can-emu --task "$task" --episodes "$K" --seed "$seed" "${emu_gravity[@]}" --cycle-us 2000 $fault \
   --results "$out/$tag.can.json" > "$out/$tag.emu.out" 2> "$out/$tag.emu.err" &
 pids+=($!)
 emu_pid=$!
@@ -91,7 +101,7 @@ set +e
 # 500 Hz streaming (the emulator's 2 ms cycle; it does not pace the wire, docs/can-emu.md).
 "$FW" --can "slcan:$pty" --board panda --wm "$wm" "${policy[@]}" --object-sensor "udp:127.0.0.1:$sensor" \
   --method "$method" --candidates "$n" --delay "$delay" --horizon "$horizon" --chunk "$horizon" --seed "$seed" \
-  --lockstep --ticks 0 --stream-hz 500 --reply-margin-us 60000 --quiet > "$out/$tag.firmware.out" 2>&1
+  --lockstep --ticks 0 --stream-hz 500 --reply-margin-us 60000 "${fw_gravity[@]}" --quiet > "$out/$tag.firmware.out" 2>&1
 fw_rc=$?
 set -e
 wall_s=$(awk -v a="$start" -v b="$(date +%s.%N)" 'BEGIN { printf "%.1f", b - a }')
@@ -107,8 +117,8 @@ fi
 num() { grep -o "\"$1\":[-0-9.e]*" "$2" | head -n 1 | cut -d: -f2; }
 field() { grep '^summary' "$out/$tag.firmware.out" | tr ' ' '\n' | sed -n "s/^$1=//p"; }
 can_s=$(num successes "$out/$tag.can.json")
-printf 'bench_can %s, %s, N=%s s=%s d=%s, seed %s, %s episodes, firmware dreamchunk-arm7 (%s) over slcan\n' \
-  "$task" "$method" "$n" "$horizon" "$delay" "$seed" "$K" "$source"
+printf 'bench_can %s, %s, N=%s s=%s d=%s, seed %s, %s episodes, firmware dreamchunk-arm7 (%s) over slcan, gravity: %s\n' \
+  "$task" "$method" "$n" "$horizon" "$delay" "$seed" "$K" "$source" "$gravity"
 printf '  CAN   success %s/%s = %.3f [%s, %s]  (%s ticks in %s s; faults %s, recoveries %s, CAN timeouts %s; tick CAN time median %s us)\n' \
   "$can_s" "$K" "$(awk -v s="$can_s" -v k="$K" 'BEGIN { print s / k }')" "$(num ci_low "$out/$tag.can.json")" \
   "$(num ci_high "$out/$tag.can.json")" "$(field ticks)" "$wall_s" "$(field board_faults)" "$(field board_recoveries)" \

@@ -10,8 +10,19 @@
 // clamps the action into the board's limits (counted) and hands it to the interpolator as
 // the new target. Between ticks the firmware calls service() at the motors' rate
 // (stream_period_us, 500 Hz: 50 sub-steps per tick): each call sends the next interpolated
-// MIT command (q, dq, kp, kd, tau_ff = 0) to every motor and collects their replies (one
+// MIT command (q, dq, kp, kd, tau_ff) to every motor and collects their replies (one
 // DamiaoArm cycle), because MIT-mode motors hold only their last command.
+//
+// Gravity feed-forward (Arm7CanConfig::gravity; on for the Panda instance, off for the
+// OpenArm placeholder): a Damiao motor does not compensate gravity, so the board adds the
+// arm model's holding torque (boards/arm7/panda_gravity.hpp) to tau_ff of joints 1..7,
+// each clamped to the joint's tau_max (counted gravity_clamped). It is computed at the
+// commanded q (the interpolator's setpoint; the hold's positions while holding), not at
+// the measured one: at rest on target the two are the same; the torque then depends on the
+// command alone (deterministic, never on a stale or missing reply) and adds no feedback
+// through the measurement to the motor's PD loop; a tracking error e leaves a residue
+// dG/dq e that kp (300 Nm/rad on joints 1-4) dominates. tau_ff = gravity(q_cmd) - damping
+// (dq_measured - dq_des).
 //
 // Gripper. With 8 motors the 8th is the gripper, its position scaled linearly to the
 // width: width = width_max (q - q_closed) / (q_open - q_closed) (GripperScale; the Panda
@@ -29,7 +40,8 @@
 //                     communication lost, overload, ...);
 //   over_temperature  a motor reports MOS / rotor over-temperature: every motor is disabled.
 // Hold: every motor is commanded to the position measured when the fault began (kp, kd of
-// the hold gains, zero velocity and torque; damping only for a motor never heard from);
+// the hold gains, zero velocity, the gravity feed-forward of that pose as the only torque;
+// damping only for a motor never heard from);
 // over-temperature disables all motors instead. Recovery: motor faults are retried every
 // retry_period_us (clear error, then enable); over-temperature is retried the same way
 // from the disabled state (a hot motor keeps reporting its code, so the retry fails until
@@ -41,8 +53,10 @@
 
 #include <cmath>
 #include <cstdint>
+#include <initializer_list>
 
 #include "arm7/arm7_board.hpp"
+#include "arm7/panda_gravity.hpp"
 #include "dreamchunk/firmware/joint_interpolator.hpp"
 #include "dreamchunk/hal/can/can_bus.hpp"
 #include "dreamchunk/hal/can/can_error.hpp"
@@ -72,6 +86,16 @@ struct GripperScale {
   }
 };
 
+// The dynamics model whose gravity torque the board feeds forward (none: tau_ff carries no
+// gravity; the emulator's --gravity-comp aid is then the only compensation on the bench).
+enum class GravityModel : std::uint8_t {
+  kNone = 0,
+  kPanda,  // the simulated Panda with its hand (panda_gravity.hpp)
+};
+constexpr const char* gravity_model_name(GravityModel g) {
+  return g == GravityModel::kNone ? "none" : g == GravityModel::kPanda ? "panda" : "unknown";
+}
+
 struct Arm7CanConfig {
   damiao::ArmConfig arm;                    // 7 joints, or 8 with the gripper motor last
   float ddq_max[kMaxMotors] = {};           // rad/s^2 per motor (> 0)
@@ -92,6 +116,9 @@ struct Arm7CanConfig {
   // 0: none): tau_ff -= damping (dq_measured - dq_des), on the last reply's velocity. The MIT
   // frame's kd <= 5 leaves a heavy link underdamped (docs/can-emu.md); the firmware sets it.
   float damping[kMaxMotors] = {};
+  // Gravity feed-forward on joints 1..7 while streaming and holding (see the top of this
+  // file): panda_can_board() sets kPanda, openarm_can_board() leaves kNone (no model of it).
+  GravityModel gravity = GravityModel::kNone;
 };
 
 // SPEC section 6: the Panda's acceleration limits.
@@ -149,6 +176,7 @@ inline Arm7CanConfig panda_can_board(damiao::ArmTiming timing = classic_1m(), bo
   c.gripper.q_closed = 0.0f;
   c.gripper.q_open = kPandaGripperQOpen;
   c.gripper.width_max = panda::kGripperMax;
+  c.gravity = GravityModel::kPanda;  // the arm the emulator simulates: its model holds it
   default_hold_gains(&c);
   c.stream_period_us = stream_period_for(timing, c.arm.joints);
   // observe() at a tick reuses the stream's last replies instead of a refresh exchange.
@@ -322,6 +350,9 @@ struct CanBoardCounters {
   std::uint32_t overruns = 0;             // a service() longer than stream_period_us
   std::uint32_t last_cycle_us = 0;        // the last service()'s duration (clock)
   std::uint32_t max_cycle_us = 0;
+  std::uint32_t gravity_cycles = 0;       // stream / hold cycles that carried the gravity feed-forward
+  std::uint32_t gravity_clamped = 0;      // per joint and cycle: the model's torque beyond the joint's tau_max
+  std::uint32_t gravity_errors = 0;       // the model refused the commanded q (non-finite): no gravity that cycle
   std::uint32_t fault_count(BoardFault f) const { return fault_counts[static_cast<int>(f)]; }
 };
 
@@ -539,7 +570,8 @@ class Arm7CanBoard {
     if (interp_.config_error() != firmware::InterpolatorError::kOk) return hal::Status::kBadArgument;
     if (!config_.gripper.valid() || config_.stream_period_us == 0 || config_.task_period_us < config_.stream_period_us ||
         config_.resume_after < 1 || !(config_.limit_margin >= 0.0f) || !(config_.motion_scale > 0.0f) ||
-        !(config_.motion_scale <= 1.0f))
+        !(config_.motion_scale <= 1.0f) ||
+        (config_.gravity != GravityModel::kNone && config_.gravity != GravityModel::kPanda))
       return hal::Status::kBadArgument;
     for (int i = 0; i < config_.arm.joints; ++i)
       if (!(config_.hold_kp[i] >= 0.0f) || !(config_.hold_kd[i] >= 0.0f) || !(config_.damping[i] >= 0.0f) ||
@@ -667,6 +699,7 @@ class Arm7CanBoard {
       const damiao::JointStatus& js = arm_.joint(i);
       if (config_.damping[i] > 0.0f && js.valid) cmd[i].tau -= config_.damping[i] * (js.dq - sp[i].dq);
     }
+    add_gravity(cmd, nullptr);
     const hal::Status s = arm_.command(cmd, motors());
     ++counters_.stream_cycles;
     if (s != hal::Status::kOk) ++counters_.cycle_errors;
@@ -677,6 +710,31 @@ class Arm7CanBoard {
       return board_fault_status(f);
     }
     return s;
+  }
+
+  // Adds the gravity model's torque at the commanded positions cmd[0..6].q to cmd[i].tau,
+  // clamped to the joint's tau_max (the motor's T_MAX where tau_max is 0); only to motors
+  // with known[i] when known is given.
+  void add_gravity(damiao::JointCommand* cmd, const bool* known) {
+    if (config_.gravity == GravityModel::kNone) return;
+    float q[kJoints], g[kJoints];
+    for (int i = 0; i < kJoints; ++i) q[i] = cmd[i].q;
+    if (panda_gravity_torque(q, g) != GravityError::kOk) {
+      ++counters_.gravity_errors;
+      return;
+    }
+    ++counters_.gravity_cycles;
+    for (int i = 0; i < kJoints; ++i) {
+      if (known != nullptr && !known[i]) continue;
+      const damiao::JointConfig& j = config_.arm.joint[i];
+      const float limit = j.tau_max > 0.0f ? j.tau_max : damiao::motor_limits(j.motor).t_max;
+      float t = g[i];
+      if (t > limit || t < -limit) {
+        ++counters_.gravity_clamped;
+        t = t > limit ? limit : -limit;
+      }
+      cmd[i].tau += t;
+    }
   }
 
   bool retry_due(std::uint64_t now) const { return now - last_retry_us_ >= config_.retry_period_us; }
@@ -704,7 +762,12 @@ class Arm7CanBoard {
         }
       }
     } else {
-      s = arm_.command(hold_, motors());
+      // The hold carries gravity on every motor whose position is known (a held arm must
+      // not sag); a motor never heard from gets damping only.
+      damiao::JointCommand cmd[kMaxMotors];
+      for (int i = 0; i < motors(); ++i) cmd[i] = hold_[i];
+      add_gravity(cmd, hold_known_);
+      s = arm_.command(cmd, motors());
       ++counters_.hold_cycles;
     }
     if (s != hal::Status::kOk) ++counters_.cycle_errors;

@@ -13,9 +13,11 @@
 // board's service() streams interpolated MIT commands at its stream rate (sub_steps_per_tick()
 // calls per tick). In --lockstep the emulator owns time: exactly sub_steps_per_tick()
 // services per tick, as fast as the emulator answers. The host closes extra damping through
-// tau_ff (Arm7CanConfig::damping, docs/can-emu.md). Gravity: the board has no dynamics
-// model, so tau_ff carries no gravity: run the emulator with --gravity-comp (a real arm
-// needs a gravity model in the loop, not provided here).
+// tau_ff (Arm7CanConfig::damping, docs/can-emu.md). Gravity: on --board panda the board
+// adds the Panda's gravity torque at the commanded q to tau_ff (boards/arm7/panda_gravity.hpp,
+// the simulation's model; Arm7CanConfig::gravity), so the emulator runs without its
+// --gravity-comp aid; --no-gravity turns it off (then run can-emu with --gravity-comp).
+// --board openarm has no model: no gravity torque.
 #include <errno.h>
 #include <sched.h>
 #include <sys/mman.h>
@@ -80,6 +82,7 @@ struct Options : lfw::PolicySourceOptions {
   int stream_hz = 0;  // 0: the board's choice for the bus (stream_period_for)
   int reply_margin_us = -1;  // -1: the board's (ArmTiming::margin_us, 1000 us)
   bool damping = true;
+  bool gravity = true;  // the board's gravity feed-forward (where it has a model)
   int candidates = 10;
   int chunk = 10;
   int horizon = 10;
@@ -97,7 +100,7 @@ void usage(std::FILE* out) {
       "usage: dreamchunk-arm7 --can BUS --wm FILE POLICY-SOURCE [options]\n"
       "\n"
       "The bench (dreamchunk can-emu, docs/can-emu.md; scripts/bench_can.sh):\n"
-      "  dreamchunk can-emu --task panda_insert_perturbed --episodes 5 --gravity-comp   # prints PTY, PORT\n"
+      "  dreamchunk can-emu --task panda_insert_perturbed --episodes 5   # prints PTY, PORT\n"
       "  dreamchunk-arm7 --can slcan:PTY --wm models/panda_insert_perturbed/lewm.dcm \\\n"
       "      --policy models/panda_insert_perturbed/policy.dcm --object-sensor udp:127.0.0.1:PORT \\\n"
       "      --lockstep --ticks 0 --stream-hz 500\n"
@@ -113,6 +116,8 @@ void usage(std::FILE* out) {
       "  --reply-margin-us U      a motor reply's deadline beyond its wire time and turnaround (default 1000; an\n"
       "                           emulator on a loaded host needs more: the bench uses 60000)\n"
       "  --no-damping             no extra damping through tau_ff (default: D = 25 Nm s/rad on joints 1-4, 2 on 5-7)\n"
+      "  --no-gravity             no gravity torque in tau_ff (default on --board panda: the Panda's model; the\n"
+      "                           emulator then needs --gravity-comp)\n"
       "  --record FILE            every frame sent and received, in can-utils' log format with wall-clock times and\n"
       "                           T / R marks (`candump -l -x`'s lines: log2asc, canplayer and dreamchunk can-play read it)\n"
       "World model:\n"
@@ -136,7 +141,8 @@ void usage(std::FILE* out) {
       "  --realtime               SCHED_FIFO priority 50 and mlockall\n"
       "Other:\n"
       "  --quiet                  no per-tick lines\n"
-      "Gravity: the board feeds no gravity torque (no dynamics model): run can-emu with --gravity-comp.\n"
+      "Gravity: --board panda feeds the Panda's gravity torque (the simulation's MJCF model, arm and hand) at the\n"
+      "commanded q in tau_ff, clamped to tau_max; --board openarm has no model and feeds none.\n"
       "Exit: 0 ok, 1 usage, 4 bus, 5 model, 6 policy source.\n");
 }
 
@@ -149,6 +155,7 @@ int parse_args(int argc, char** argv, Options* o) {
     if (std::strcmp(a, "--lockstep") == 0) { o->lockstep = true; continue; }
     if (std::strcmp(a, "--stand-in") == 0) { o->stand_in = true; continue; }
     if (std::strcmp(a, "--no-damping") == 0) { o->damping = false; continue; }
+    if (std::strcmp(a, "--no-gravity") == 0) { o->gravity = false; continue; }
     const char* v = i + 1 < argc ? argv[++i] : nullptr;
     if (v == nullptr) {
       std::fprintf(stderr, "%s needs a value\n", a);
@@ -218,10 +225,11 @@ void print_arm_counters(const arm7::Arm7CanBoard& board) {
   const arm7::CanBoardCounters& b = board.counters();
   std::printf(" board_faults=%u board_recoveries=%u board_retries=%u board_disables=%u stream_cycles=%u hold_cycles=%u "
               "missed_reply_cycles=%u cycle_errors=%u clamped_commands=%u non_finite_commands=%u faulted_commands=%u "
-              "observe_errors=%u service_overruns=%u max_cycle_us=%u",
+              "observe_errors=%u service_overruns=%u max_cycle_us=%u gravity_cycles=%u gravity_clamped=%u "
+              "gravity_errors=%u",
               b.faults, b.recoveries, b.retries, b.disables, b.stream_cycles, b.hold_cycles, b.missed_reply_cycles,
               b.cycle_errors, b.clamped_commands, b.non_finite_commands, b.faulted_commands, b.observe_errors,
-              b.overruns, b.max_cycle_us);
+              b.overruns, b.max_cycle_us, b.gravity_cycles, b.gravity_clamped, b.gravity_errors);
   for (int f = 2; f < arm7::kBoardFaultCount; ++f)
     std::printf(" fault_%s=%u", arm7::board_fault_name(static_cast<arm7::BoardFault>(f)), b.fault_counts[f]);
   const damiao::ArmCounters& a = board.arm().counters();
@@ -270,9 +278,10 @@ int run(Rig& rig, const dc::ModelView& wm_view) {
   dc::firmware::ControlLoop<arm7::Arm7CanBoard, kMaxObs, kAct> loop(board, gate, kAct);
 
   const Status st = board.start();
-  std::printf("board %s motors=%d bus=%s fd=%d stream_us=%u sub_steps=%d damping=%s start=%s fault=%s\n", o.board,
-              board.motors(), rig.bus->name(), board.arm().fd_frames() ? 1 : 0, rig.config.stream_period_us,
-              board.sub_steps_per_tick(), o.damping ? "on" : "off", dc::hal::status_name(st), board.fault_name());
+  std::printf("board %s motors=%d bus=%s fd=%d stream_us=%u sub_steps=%d damping=%s gravity=%s start=%s fault=%s\n",
+              o.board, board.motors(), rig.bus->name(), board.arm().fd_frames() ? 1 : 0, rig.config.stream_period_us,
+              board.sub_steps_per_tick(), o.damping ? "on" : "off", arm7::gravity_model_name(rig.config.gravity),
+              dc::hal::status_name(st), board.fault_name());
   std::printf("runtime wm=%s obs=%d latent=%d policy=%s N=%d H=%d s=%d d=%d pacing=%s\n", o.wm ? o.wm : "stand-in",
               model.obs_dim(), model.latent_dim(), rig.link->name(), cc.candidates, cc.chunk_length,
               cc.execution_horizon, cc.inference_delay, o.lockstep ? "lockstep" : "deadline");
@@ -523,6 +532,7 @@ int main(int argc, char** argv) {
   rig.config.task_period_us = static_cast<std::uint32_t>(1e6 / o.rate_hz);
   if (o.damping)
     for (int i = 0; i < arm7::kJoints; ++i) rig.config.damping[i] = i < 4 ? 25.0f : 2.0f;
+  if (!o.gravity) rig.config.gravity = arm7::GravityModel::kNone;
   rig.clock = &clock;
 
   std::unique_ptr<lfw::Sensor> sensor;

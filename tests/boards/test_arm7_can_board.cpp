@@ -3,7 +3,8 @@
 // command streamed as 50 interpolated MIT cycles, a silent joint -> named fault + safe hold
 // -> recovery, a motor over-temperature -> every motor disabled -> recovery once cooled,
 // an overload code, bus-off (with and without a restart report), configuration errors,
-// the 7-motor variant with a separate gripper, and the bus time figures. Every preset.
+// the 7-motor variant with a separate gripper, the bus time figures, and the gravity
+// feed-forward (Panda on, OpenArm off; streamed, held, clamped). Every preset.
 #include <doctest/doctest.h>
 
 #include <cmath>
@@ -175,6 +176,18 @@ struct FakeHand final : panda::PandaGripper {
     return Status::kOk;
   }
 };
+
+// The gravity feed-forward the board adds at the commands' positions (joints 1..7, clamped
+// to tau_max), from the last command of each motor; the gripper motor: none.
+void expected_gravity(const Arm7CanBoard& b, float* g) {
+  float q[kJoints];
+  for (int i = 0; i < kJoints; ++i) q[i] = b.arm().last_command(i).q;
+  REQUIRE(panda_gravity_torque(q, g) == GravityError::kOk);
+  for (int i = 0; i < kJoints; ++i) {
+    const float lim = b.config().arm.joint[i].tau_max;
+    g[i] = g[i] > lim ? lim : g[i] < -lim ? -lim : g[i];
+  }
+}
 
 // Mid-range joint positions (joint 4's range is negative), the gripper half open.
 void place(FakeCanBus& bus, const Arm7CanConfig& c) {
@@ -348,6 +361,8 @@ TEST_CASE("arm7 can board: a task command is streamed over 50 sub-steps within t
   bool nonzero_velocity = false;
   for (int k = 0; k < 50; ++k) {
     REQUIRE(p.run(1) == Status::kOk);
+    float g[kJoints];
+    expected_gravity(b, g);
     for (int i = 0; i < 8; ++i) {
       const damiao::JointCommand& cmd = b.arm().last_command(i);
       if (std::fabs(cmd.dq) > max_dq[i]) max_dq[i] = std::fabs(cmd.dq);
@@ -356,7 +371,9 @@ TEST_CASE("arm7 can board: a task command is streamed over 50 sub-steps within t
       if (cmd.dq != 0.0f) nonzero_velocity = true;
       CHECK(cmd.kp == c.arm.joint[i].kp);
       CHECK(cmd.kd == c.arm.joint[i].kd);
-      CHECK(cmd.tau == 0.0f);
+      // No extra damping configured: tau_ff is the Panda's gravity at the setpoint (the
+      // default since the board carries the model; it used to be 0), none on the gripper.
+      CHECK(cmd.tau == (i < kJoints ? g[i] : 0.0f));
       prev_dq[i] = cmd.dq;
     }
   }
@@ -646,6 +663,12 @@ TEST_CASE("arm7 can board: a motor that never answers at start is not streamed t
   REQUIRE(p.run(5) == Status::kTimeout);
   CHECK(b.arm().last_command(6).kp == 0.0f);  // damping only: its position is unknown
   CHECK(b.arm().last_command(0).kp == c.hold_kp[0]);
+  // The hold carries gravity on the known motors only.
+  float g[kJoints];
+  expected_gravity(b, g);
+  CHECK(b.arm().last_command(6).tau == 0.0f);
+  for (int i = 0; i < 6; ++i) CHECK(b.arm().last_command(i).tau == g[i]);
+  CHECK(b.counters().gravity_cycles == 5);
   bus.motors[6].silent = false;
   REQUIRE(p.run(c.resume_after) == Status::kOk);
   CHECK(b.state() == BoardState::kRunning);
@@ -729,4 +752,106 @@ TEST_CASE("arm7 can board: the firmware's ControlLoop drives it, 50 service() ca
   // Every observation but the first (before any stream cycle) came from the stream's replies.
   CHECK(b.arm().counters().refreshes == 1);
   CHECK(b.arm().counters().frames_sent == 8u * (2u + 500u));  // enable, one refresh, 500 cycles
+}
+
+TEST_CASE("arm7 can board: gravity feed-forward on the Panda (streamed, held, clamped), none on OpenArm") {
+  CHECK(panda_can_board().gravity == GravityModel::kPanda);
+  CHECK(panda_can_board(classic_1m(), false).gravity == GravityModel::kPanda);
+  CHECK(fd_panda().gravity == GravityModel::kPanda);
+  CHECK(openarm_can_board().gravity == GravityModel::kNone);  // no model of that arm
+  CHECK(std::string(gravity_model_name(GravityModel::kPanda)) == "panda");
+  CHECK(std::string(gravity_model_name(GravityModel::kNone)) == "none");
+  FakeClock clock;
+  {
+    // Bad enum value: refused.
+    FakeCanBus bus(clock);
+    Arm7CanConfig c = fd_panda();
+    c.gravity = static_cast<GravityModel>(7);
+    CHECK(Arm7CanBoard(bus, clock, c).config_status() == Status::kBadArgument);
+  }
+  // Streaming at rest: tau_ff = the model's torque at the setpoint, on the wire to within the
+  // MIT torque step (DM10010L 0.098 Nm, DM6006 0.0098 Nm; zero packs half a step low).
+  FakeCanBus bus(clock);
+  const Arm7CanConfig c = fd_panda();
+  bus.add_motors(c.arm);
+  place(bus, c);
+  Arm7CanBoard b(bus, clock, c);
+  REQUIRE(b.start() == Status::kOk);
+  Pacer p{clock, b};
+  REQUIRE(p.run(3) == Status::kOk);
+  float q[kJoints], g[kJoints];
+  for (int i = 0; i < kJoints; ++i) q[i] = b.arm().last_command(i).q;  // the setpoint: the measured start pose
+  REQUIRE(panda_gravity_torque(q, g) == GravityError::kOk);
+  CHECK(std::fabs(g[1]) > 20.0f);  // the mid-range pose loads the shoulder and the elbow
+  CHECK(std::fabs(g[3]) > 20.0f);
+  for (int i = 0; i < kJoints; ++i) {
+    CAPTURE(i);
+    CHECK(b.arm().last_command(i).tau == g[i]);
+    CHECK(b.arm().last_command(i).q == doctest::Approx(b.arm().joint(i).q).epsilon(1e-3));
+    const float step = 2.0f * damiao::motor_limits(c.arm.joint[i].motor).t_max / 4095.0f;
+    CHECK(std::fabs(bus.motors[i].last.torque - g[i]) <= step);
+  }
+  CHECK(b.arm().last_command(7).tau == 0.0f);  // the gripper motor
+  CHECK(b.counters().gravity_cycles == 3);
+  CHECK(b.counters().gravity_clamped == 0);
+  CHECK(b.counters().gravity_errors == 0);
+
+  // A fault: the hold keeps the gravity of the held pose on every known motor.
+  bus.motors[2].silent = true;
+  REQUIRE(p.run(3) == Status::kTimeout);
+  REQUIRE(b.state() == BoardState::kHolding);
+  REQUIRE(p.run(4) == Status::kTimeout);
+  float held[kJoints], gh[kJoints];
+  for (int i = 0; i < kJoints; ++i) held[i] = b.hold_position(i);
+  REQUIRE(panda_gravity_torque(held, gh) == GravityError::kOk);
+  for (int i = 0; i < kJoints; ++i) {
+    CAPTURE(i);
+    CHECK(b.arm().last_command(i).q == held[i]);
+    CHECK(b.arm().last_command(i).tau == gh[i]);
+  }
+  CHECK(b.counters().hold_cycles == 4);
+  CHECK(b.counters().gravity_cycles == 3 + 3 + 4);
+
+  // Off (the firmware's --no-gravity): tau_ff is 0 again.
+  {
+    FakeCanBus bus2(clock);
+    Arm7CanConfig off = fd_panda();
+    off.gravity = GravityModel::kNone;
+    bus2.add_motors(off.arm);
+    place(bus2, off);
+    Arm7CanBoard nb(bus2, clock, off);
+    REQUIRE(nb.start() == Status::kOk);
+    Pacer p2{clock, nb};
+    REQUIRE(p2.run(2) == Status::kOk);
+    for (int i = 0; i < 8; ++i) CHECK(nb.arm().last_command(i).tau == 0.0f);
+    CHECK(nb.counters().gravity_cycles == 0);
+  }
+  // A joint whose tau_max is below the model's torque: clamped and counted, every cycle.
+  {
+    FakeCanBus bus3(clock);
+    Arm7CanConfig weak = fd_panda();
+    weak.arm.joint[3].tau_max = 10.0f;
+    bus3.add_motors(weak.arm);
+    place(bus3, weak);
+    Arm7CanBoard wb(bus3, clock, weak);
+    REQUIRE(wb.start() == Status::kOk);
+    Pacer p3{clock, wb};
+    REQUIRE(p3.run(2) == Status::kOk);
+    CHECK(std::fabs(wb.arm().last_command(3).tau) == 10.0f);
+    CHECK(wb.counters().gravity_clamped == 2);
+    CHECK(wb.arm().counters().clamped_values == 0);  // the board clamped before the driver
+  }
+  // OpenArm: no model, nothing fed.
+  {
+    FakeCanBus bus4(clock);
+    const Arm7CanConfig oa = openarm_can_board();
+    bus4.add_motors(oa.arm);
+    place(bus4, oa);
+    Arm7CanBoard ob(bus4, clock, oa);
+    REQUIRE(ob.start() == Status::kOk);
+    Pacer p4{clock, ob};
+    REQUIRE(p4.run(2) == Status::kOk);
+    for (int i = 0; i < 8; ++i) CHECK(ob.arm().last_command(i).tau == 0.0f);
+    CHECK(ob.counters().gravity_cycles == 0);
+  }
 }

@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # dreamchunk-arm7 end to end over can-emu's slcan pty (docs/can-emu.md): the firmware binary,
-# the on-board flow policy and the shipped Panda models, in lockstep.
+# the on-board flow policy and the shipped Panda models, in lockstep. The firmware feeds the
+# Panda's gravity torque itself (boards/arm7/panda_gravity.hpp): the emulator runs without
+# its --gravity-comp aid, as a real Damiao motor would.
 #   1. 2 episodes of panda_insert_perturbed: both run (the emulator's results), the firmware
 #      saw both (episodes_reset), no board fault, no CAN reply timeout;
 #      The firmware records the bus (--record): log2asc accepts the log (when can-utils is
@@ -26,7 +28,7 @@ fail() { echo "FAIL: $*"; exit 1; }
 run() {
   local name=$1 episodes=$2
   shift 2
-  "$D" can-emu --task panda_insert_perturbed --episodes "$episodes" --seed 1 --gravity-comp --linger-s 5 "$@" \
+  "$D" can-emu --task panda_insert_perturbed --episodes "$episodes" --seed 1 --linger-s 5 "$@" \
     --results "$OUT/$name.json" > "$OUT/$name.emu.out" 2> "$OUT/$name.emu.err" &
   local emu=$!
   pids+=($emu)
