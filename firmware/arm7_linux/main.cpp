@@ -90,6 +90,7 @@ struct Options : lfw::PolicySourceOptions {
   Method method = Method::kDreamChunk;
   bool quiet = false;
   bool realtime = false;
+  bool safety_filter = false;  // --safety-filter: the arm's SPEC limits between action and board
   const char* record = nullptr;  // can-utils log of every frame sent and received
 };
 
@@ -116,6 +117,8 @@ void usage(std::FILE* out) {
       "  --reply-margin-us U      a motor reply's deadline beyond its wire time and turnaround (default 1000; an\n"
       "                           emulator on a loaded host needs more: the bench uses 60000)\n"
       "  --no-damping             no extra damping through tau_ff (default: D = 25 Nm s/rad on joints 1-4, 2 on 5-7)\n"
+      "  --safety-filter          every task target within SPEC's range, velocity, acceleration and jerk limits as a\n"
+      "                           sequence (docs/safety.md; off by default for now)\n"
       "  --no-gravity             no gravity torque in tau_ff (default on --board panda: the Panda's model; the\n"
       "                           emulator then needs --gravity-comp)\n"
       "  --record FILE            every frame sent and received, in can-utils' log format with wall-clock times and\n"
@@ -155,6 +158,7 @@ int parse_args(int argc, char** argv, Options* o) {
     if (std::strcmp(a, "--lockstep") == 0) { o->lockstep = true; continue; }
     if (std::strcmp(a, "--stand-in") == 0) { o->stand_in = true; continue; }
     if (std::strcmp(a, "--no-damping") == 0) { o->damping = false; continue; }
+    if (std::strcmp(a, "--safety-filter") == 0) { o->safety_filter = true; continue; }
     if (std::strcmp(a, "--no-gravity") == 0) { o->gravity = false; continue; }
     const char* v = i + 1 < argc ? argv[++i] : nullptr;
     if (v == nullptr) {
@@ -276,6 +280,16 @@ int run(Rig& rig, const dc::ModelView& wm_view) {
   }
   lfw::EpisodeGate<Caps, Model> gate(source, &model, cc, rig.sensor);
   dc::firmware::ControlLoop<arm7::Arm7CanBoard, kMaxObs, kAct> loop(board, gate, kAct);
+  if (o.safety_filter) {
+    // SPEC section 6's range (minus the margin), velocity, acceleration and jerk limits and
+    // the gripper's width rate, at the task rate (panda::safety_config; docs/safety.md).
+    if (std::strcmp(o.board, "panda") != 0 ||
+        loop.enable_safety(dc::boards::panda::safety_config(static_cast<float>(1.0 / o.rate_hz))) != dc::Error::kOk) {
+      std::printf("safety filter: only --board panda has its limits here (bad_config)\n");
+      return kExitUsage;
+    }
+    gate.set_listener(&loop);
+  }
 
   const Status st = board.start();
   std::printf("board %s motors=%d bus=%s fd=%d stream_us=%u sub_steps=%d damping=%s gravity=%s start=%s fault=%s\n",
@@ -303,10 +317,12 @@ int run(Rig& rig, const dc::ModelView& wm_view) {
     if (o.ticks == 0 && rig.sensor != nullptr && lfw::all_episodes_done(*rig.sensor)) break;
     // A board holding after a fault pauses the task; it restarts from the arm's pose once
     // the board streams again (EpisodeGate::set_paused).
-    gate.set_paused(board.state() == arm7::BoardState::kHolding || board.state() == arm7::BoardState::kDisabled);
+    const bool paused = board.state() == arm7::BoardState::kHolding || board.state() == arm7::BoardState::kDisabled;
+    gate.set_paused(paused);
+    if (paused) loop.scene_reset();  // the safety filter follows the held arm, commands nothing
     if (o.lockstep) lfw::lockstep_wait(source, clock, deadline_us, &lockstep_waits, &lockstep_timeouts);
     const Status s = loop.tick();
-    if (!loop.acted()) board.hold();  // no action: brake along the interpolator and stay
+    if (!loop.commanded()) board.hold();  // no command: brake along the interpolator and stay
     if (gate.resets() != resets_seen) {
       // A new episode (the scene was reset): the arm is at the task's start pose, so the
       // stream restarts from the measured positions (the emulator starts an episode only
@@ -316,7 +332,7 @@ int run(Rig& rig, const dc::ModelView& wm_view) {
         board.reset();
         board.start();
         ++episode_restarts;
-        if (loop.acted()) board.command(loop.action());
+        if (loop.commanded()) board.command(loop.command());
       }
     }
     const std::uint64_t t0 = clock.now_us();
