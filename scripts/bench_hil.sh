@@ -116,15 +116,23 @@ pty=$(sed -n 1p "$out/$tag.emu.out")
 sensor=$(sed -n 2p "$out/$tag.emu.out")
 
 pacing=(--lockstep "${simulated[@]}")
-[ "$wall" = 1 ] && pacing=(--rate-hz 30)
+# A reply's deadline beyond its wire time. In lockstep the emulator owns time, so a long one
+# costs nothing while it answers at once, and a loaded machine that deschedules it for a
+# while does not turn into "bus lost" (a run with 10 reads in a row past 20 ms did, on a
+# machine running four other jobs); in real time the bench keeps a realistic 20 ms.
+margin=200000
+[ "$wall" = 1 ] && pacing=(--rate-hz 30) && margin=20000
 start=$(date +%s.%N)
 set +e
 "${fw[@]}" --port "$pty" --calibration "$out/$tag.calibration.json" --wm "$wm" "${policy[@]}" \
   --object-sensor "udp:127.0.0.1:$sensor" --method "$method" --candidates "$n" --delay "$delay" --horizon "$horizon" \
-  "${pacing[@]}" "${safety[@]}" --ticks 0 --quiet --timeout-margin-us 20000 > "$out/$tag.firmware.out" 2>&1
+  "${pacing[@]}" "${safety[@]}" --ticks 0 --quiet --timeout-margin-us "$margin" > "$out/$tag.firmware.out" 2>&1
 fw_rc=$?
 set -e
 wall_s=$(awk -v a="$start" -v b="$(date +%s.%N)" 'BEGIN { printf "%.1f", b - a }')
+# A firmware that stopped early (bus lost, a usage error) leaves the emulator waiting for
+# episodes that never come: stop it, or the bench would wait forever.
+[ "$fw_rc" -ne 0 ] && kill "$emu_pid" 2> /dev/null
 wait "$emu_pid" || true
 if [ -n "${server_pid:-}" ]; then kill "$server_pid" 2> /dev/null || true; wait "$server_pid" || true; fi
 if [ "$fw_rc" -ne 0 ] || [ ! -s "$out/$tag.hil.json" ]; then
