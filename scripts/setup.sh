@@ -11,6 +11,7 @@ packages=(
   valgrind
   libmujoco-dev libtorch-dev libopenblas0-pthread libcli11-dev nlohmann-json3-dev gnuplot-nox
   libboost-dev libmsgpack-cxx-dev libmbedtls-dev socat can-utils
+  clang libclang-rt-14-dev
 )
 
 missing=()

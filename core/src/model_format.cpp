@@ -346,6 +346,33 @@ Error check_table(const std::uint8_t* bytes, std::int32_t lo, std::int32_t hi) {
   return Error::kOk;
 }
 
+// The int32 accumulator of an int8-weight Linear cannot overflow: per output channel,
+// |bias| + sum_i |w_i| max|x_i| <= 2^31 - 1, the inputs' bounds given per column segment
+// (the last segment covers the remaining columns; every partial sum of every twin is
+// bounded by the same figure).
+struct InputSegment {
+  std::uint32_t cols;
+  std::int32_t max_abs;
+};
+Error check_accumulator(const ModelView& v, TensorId weight, const InputSegment* segs, int n_segs) {
+  const TensorSpec* s = v.spec(weight);
+  const std::int8_t* w = v.tensor_i8(weight);
+  const std::int32_t* b = v.tensor_i32(static_cast<TensorId>(static_cast<int>(weight) + 1));
+  if (s == nullptr || w == nullptr || b == nullptr) return Error::kOk;  // int16 weights: int64 accumulator
+  for (std::uint32_t o = 0; o < s->rows; ++o) {
+    std::int64_t bound = b[o] < 0 ? -static_cast<std::int64_t>(b[o]) : b[o];
+    int g = 0;
+    std::uint32_t seg_end = segs[0].cols;
+    for (std::uint32_t col = 0; col < s->cols; ++col) {
+      if (col == seg_end && g + 1 < n_segs) seg_end += segs[++g].cols;
+      const std::int32_t wi = w[static_cast<std::size_t>(o) * s->cols + col];
+      bound += static_cast<std::int64_t>(wi < 0 ? -wi : wi) * segs[g].max_abs;
+    }
+    if (bound > INT32_MAX) return Error::kAccumulatorOverflow;
+  }
+  return Error::kOk;
+}
+
 // The values of an int8 JEPA's quantization tensors (the layout is checked already).
 Error validate_int8_jepa(const ModelView& v) {
   const std::int32_t* qp = v.tensor_i32(TensorId::kQParams);
@@ -395,32 +422,25 @@ Error validate_int8_jepa(const ModelView& v) {
       if (e != Error::kOk) return e;
     }
   }
-  return Error::kOk;
-}
-
-// The int32 accumulator of an int8-weight Linear cannot overflow: per output channel,
-// |bias| + sum_i |w_i| max|x_i| <= 2^31 - 1, the inputs' bounds given per column segment
-// (the last segment covers the remaining columns; every partial sum of every twin is
-// bounded by the same figure).
-struct InputSegment {
-  std::uint32_t cols;
-  std::int32_t max_abs;
-};
-Error check_accumulator(const ModelView& v, TensorId weight, const InputSegment* segs, int n_segs) {
-  const TensorSpec* s = v.spec(weight);
-  const std::int8_t* w = v.tensor_i8(weight);
-  const std::int32_t* b = v.tensor_i32(static_cast<TensorId>(static_cast<int>(weight) + 1));
-  if (s == nullptr || w == nullptr || b == nullptr) return Error::kOk;  // int16 weights: int64 accumulator
-  for (std::uint32_t o = 0; o < s->rows; ++o) {
-    std::int64_t bound = b[o] < 0 ? -static_cast<std::int64_t>(b[o]) : b[o];
-    int g = 0;
-    std::uint32_t seg_end = segs[0].cols;
-    for (std::uint32_t col = 0; col < s->cols; ++col) {
-      if (col == seg_end && g + 1 < n_segs) seg_end += segs[++g].cols;
-      const std::int32_t wi = w[static_cast<std::size_t>(o) * s->cols + col];
-      bound += static_cast<std::int64_t>(wi < 0 ? -wi : wi) * segs[g].max_abs;
-    }
-    if (bound > INT32_MAX) return Error::kAccumulatorOverflow;
+  // Every int8-weight Linear's int32 accumulator, bias included, as kind 5's: the limits on
+  // the dimensions above bound the products only (and for |w| <= 127), so a large bias
+  // overflowed the sum (found by fuzzing: fuzz/fuzz_model_loader.cpp). The inputs: the
+  // observation and the action int16; hidden activations and the embedding in the
+  // activation range; the predictor's [z; e_a] in the latent's range.
+  const std::int32_t a = act_bits == 16 ? 32767 : 127, z = latent_bits == 16 ? 32767 : 127;
+  const InputSegment activations[] = {{1, a}}, int16_inputs[] = {{1, 32767}}, latent[] = {{1, z}};
+  struct Layer {
+    TensorId w;
+    const InputSegment* segs;
+  };
+  const Layer layers[] = {{TensorId::kEncW0, int16_inputs}, {TensorId::kEncW1, activations},
+                          {TensorId::kProjW0, activations}, {TensorId::kProjW1, activations},
+                          {TensorId::kActW0, int16_inputs}, {TensorId::kActW1, activations},
+                          {TensorId::kPredW0, latent},      {TensorId::kPredW1, activations},
+                          {TensorId::kPredW2, activations}};
+  for (const Layer& l : layers) {
+    const Error e = check_accumulator(v, l.w, l.segs, 1);
+    if (e != Error::kOk) return e;
   }
   return Error::kOk;
 }

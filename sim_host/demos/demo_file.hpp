@@ -3,6 +3,7 @@
 #pragma once
 
 #include <cstdint>
+#include <iosfwd>
 #include <string>
 #include <vector>
 
@@ -33,6 +34,10 @@ struct DemoSet {
 // Both return false with *error set on failure (I/O, bad magic, sizes that disagree).
 bool write_demos(const std::string& path, const DemoSet& demos, std::string* error);
 bool read_demos(const std::string& path, DemoSet* demos, std::string* error);
+// The same on an open stream (binary); `name` prefixes the error messages. The path
+// versions open the file and call these.
+bool write_demos(std::ostream& out, const std::string& name, const DemoSet& demos, std::string* error);
+bool read_demos(std::istream& in, const std::string& name, DemoSet* demos, std::string* error);
 
 }  // namespace sim
 }  // namespace dc

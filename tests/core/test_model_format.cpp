@@ -164,6 +164,35 @@ TEST_CASE("sizes over capacity are refused at bind") {
   CHECK(g_rssm.bind(v) == Error::kOverCapacity);
 }
 
+// Found by fuzzing (fuzz/fuzz_model_loader.cpp): a bound JEPA / RSSM model stayed bound()
+// after a failed re-bind, half re-bound (the refused file's sizes, the old file's weights),
+// and ExecutionCycle::configure() took it. Now a failed bind unbinds, as the int8 models
+// and the flow policy always did.
+TEST_CASE("a failed re-bind leaves the float world models unbound") {
+  std::size_t n = make_jepa();
+  ModelView v;
+  REQUIRE(parse_model(ByteSpan{g_file, n}, &v) == Error::kOk);
+  REQUIRE(g_jepa.bind(v) == Error::kOk);
+  CHECK(g_jepa.bound());
+  ModelDims d = test::small_jepa_dims();
+  d[kDimObs] = TestCaps::kMaxObs + 1;
+  n = test::make_seeded_model(ModelKind::kJepa, d, 5, g_copy, kBufSize);
+  ModelView big;
+  REQUIRE(parse_model(ByteSpan{g_copy, n}, &big) == Error::kOk);
+  CHECK(g_jepa.bind(big) == Error::kOverCapacity);
+  CHECK_FALSE(g_jepa.bound());
+
+  REQUIRE(g_jepa.bind(v) == Error::kOk);
+  n = test::make_seeded_model(ModelKind::kRssm, test::small_rssm_dims(), 3, g_copy, kBufSize);
+  ModelView rssm;
+  REQUIRE(parse_model(ByteSpan{g_copy, n}, &rssm) == Error::kOk);
+  CHECK(g_jepa.bind(rssm) == Error::kWrongModelKind);
+  CHECK_FALSE(g_jepa.bound());
+  REQUIRE(g_rssm.bind(rssm) == Error::kOk);
+  CHECK(g_rssm.bind(v) == Error::kWrongModelKind);
+  CHECK_FALSE(g_rssm.bound());
+}
+
 TEST_CASE("layer shape mismatch") {
   const std::size_t n = make_jepa();
   // Entry 0 is enc.w0 (hidden x obs); claim one more row than the header implies.

@@ -645,6 +645,22 @@ TEST_CASE("int8 model file: one named error per bad quantization value") {
   g_file[entry + 2] = static_cast<std::uint8_t>(DType::kF32);
   reseal(g_file, n);
   CHECK(parse(n) == Error::kBadLayerTable);
+  // Found by fuzzing (fuzz/fuzz_model_loader.cpp): act.b0 = INT32_MIN + 68 passed the loader
+  // and the first dream step overflowed bias + sum in the int32 accumulator (undefined in the
+  // reference, wrapped in the twins): the dimension limits below bound the products only.
+  // Every int8-weight Linear's accumulator, bias included, is now bounded as in kind 5.
+  for (const TensorId b : {TensorId::kActB0, TensorId::kEncB1, TensorId::kProjB0, TensorId::kPredB0,
+                           TensorId::kPredB2}) {
+    for (const std::int32_t big : {INT32_MIN + 68, INT32_MAX - 1000}) {
+      CAPTURE(tensor_name(b));
+      n = make_model();
+      put_i32(g_file + offset_of(b, n) + 4 * 1, big);
+      reseal(g_file, n);
+      CHECK(parse(n) == Error::kAccumulatorOverflow);
+    }
+  }
+  n = make_model();
+  CHECK(parse(n) == Error::kOk);
   // Observation sizes past 512 would overflow the int32 accumulator of the int16 layer.
   ModelDims d = test::small_jepa_dims();
   d[kDimObs] = 600;

@@ -624,6 +624,21 @@ TEST_CASE("can log: every malformed line has its name") {
   }
 }
 
+// Found by fuzzing (fuzz/fuzz_can_log.cpp): a NUL (or another control character) was taken
+// into the interface name, so the record's C-string name read back as another name (here
+// an empty one, which format_can_log_line then refused): the line is malformed.
+TEST_CASE("can log: a control character in the interface name is bad_interface") {
+  CanLogRecord r;
+  const char nul_first[] = "(1700000000.003000) \0can0 2000F004#00040000000000000";
+  CHECK(parse_can_log_line(nul_first, sizeof nul_first - 1, &r) == CanLogError::kBadInterface);
+  const char nul_inside[] = "(1.000000) ca\0n0 123#00";
+  CHECK(parse_can_log_line(nul_inside, sizeof nul_inside - 1, &r) == CanLogError::kBadInterface);
+  CHECK(parse("(1.000000) ca\x01n0 123#00", &r) == CanLogError::kBadInterface);
+  CHECK(parse("(1.000000) can\x7F 123#00", &r) == CanLogError::kBadInterface);
+  REQUIRE(parse("(1.000000) vcan-0.\xC3\xA9 123#00", &r) == CanLogError::kOk);  // any other byte is a name
+  CHECK(std::strcmp(r.interface, "vcan-0.\xC3\xA9") == 0);
+}
+
 TEST_CASE("can log: the reader replays good lines and counts bad ones") {
   const char text[] =
       "(1700000000.000100) can0 001#01\n"

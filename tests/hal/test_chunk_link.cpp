@@ -769,6 +769,26 @@ TEST_CASE("batch request: the episode's noise seed rides behind flags bit 0; oth
   CHECK(decode_batch_request(bad, size, &v) == LinkError::kBadMessage);
 }
 
+// Found by fuzzing (fuzz/fuzz_chunk_link_payload.cpp, this payload): a request whose prompt
+// held a NUL decoded, although the format's prompt is text without NUL and no encoder can
+// send one (encode_batch_request takes a C string): decode -> encode changed the message.
+TEST_CASE("batch request: a NUL in the prompt is a bad message") {
+  const std::uint8_t crash[] = {
+      0x07, 0x00, 0x00, 0x00, 0x04, 0x00, 0x03, 0x00, 0x02, 0x00, 0x05, 0x00, 0x06, 0x00, 0x01, 0x00,
+      0x63, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x3f, 0x00, 0x00, 0x80, 0xbf,
+      0x00, 0x00, 0x00, 0x40, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x60, 0x40, 0x69, 0x6e, 0x73, 0x65,
+      0x72, 0x00};
+  BatchRequestView v;
+  CHECK(decode_batch_request(crash, sizeof crash, &v) == LinkError::kBadMessage);
+  std::uint8_t fixed[sizeof crash];
+  std::memcpy(fixed, crash, sizeof crash);
+  fixed[sizeof fixed - 1] = 't';  // "insert": the same request without the NUL decodes
+  REQUIRE(decode_batch_request(fixed, sizeof fixed, &v) == LinkError::kOk);
+  CHECK(v.prompt_length == 6u);
+  CHECK(std::memcmp(v.prompt, "insert", 6) == 0);
+  CHECK(v.noise_seed == 0x63u);
+}
+
 TEST_CASE("client: bad shape, NaN, infinity, out-of-range, stale cycles and server errors") {
   Bench b(kMtuUart, false);
   const float lo[kA] = {-1, -1, -1, -1, -1, -1};

@@ -8,6 +8,8 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <limits>
 #include <mutex>
@@ -412,6 +414,71 @@ TEST_CASE("codec: malformed msgpack never crashes: every truncation and byte fli
   const Bytes junk = {0xdf, 0xff, 0xff, 0xff, 0xff};  // a map claiming 4G entries
   CHECK(decode_actions(junk.data(), junk.size(), &v, &info) == PolicyStatus::kProtocolError);
   CHECK(decode_actions(nullptr, 0, &v, &info) == PolicyStatus::kProtocolError);
+}
+
+// Found by fuzzing (fuzz/fuzz_openpi_codec.cpp, this very input): a decoded task holding a
+// NUL was cut there by encode_metadata (it packed task.c_str()), so decode -> encode ->
+// decode changed the task.
+TEST_CASE("codec: a metadata task with NUL bytes survives encode / decode") {
+  const Bytes crash = {0x86, 0xa4, 0x74, 0x61, 0x73, 0x6b, 0xb1, 0x73, 0x6d, 0x61, 0x78, 0x1c, 0x00, 0x00, 0x00, 0x63,
+                       0x68, 0x5f, 0x69, 0x6e, 0x73, 0x65, 0x72, 0x74, 0xac, 0x63, 0x68, 0x75, 0x6e, 0x6b, 0x5f, 0x6c,
+                       0x65, 0x6e, 0x67, 0x74, 0x68, 0x1e, 0xaa, 0x61, 0x63, 0x74, 0x69, 0x6f, 0x6e, 0x5f, 0x64, 0x69,
+                       0x6d, 0x06, 0xa7, 0x6f, 0x62, 0x73, 0x5f, 0x64, 0x69, 0x6d, 0x0c, 0xa9, 0x6d, 0x61, 0x78, 0x5f,
+                       0x62, 0x61, 0x74, 0x63, 0x68, 0x10, 0xaa, 0x6e, 0x6f, 0x69, 0x73, 0x65, 0x5f, 0x73, 0x65, 0x65,
+                       0x64, 0xc3};
+  Metadata md;
+  REQUIRE(decode_metadata(crash.data(), crash.size(), &md) == PolicyStatus::kOk);
+  CHECK(md.task == std::string("smax\x1c\0\0\0ch_insert", 17));
+  CHECK(md.chunk_length == 30);
+  Bytes b;
+  REQUIRE(encode_metadata(md, &b) == PolicyStatus::kOk);
+  Metadata back;
+  REQUIRE(decode_metadata(b.data(), b.size(), &back) == PolicyStatus::kOk);
+  CHECK(back.task == md.task);
+  CHECK(back.task.size() == 17);
+  CHECK(back.chunk_length == 30);
+  CHECK(back.noise_seed);
+}
+
+// Found by fuzzing (the openpi target ran at 300 executions/s): msgpack allocates an array's
+// or a map's elements when it reads the header, before their bytes, so 16 nested 5-byte
+// headers each claiming 2^20 - 1 elements took 530 MB of address space (24 MB per header)
+// before the decoders said protocol_error. Counts above what the message's bytes can hold
+// are now refused at the header.
+TEST_CASE("codec: element counts the message cannot hold are refused before allocation") {
+  const auto vm_peak_kb = [] {
+    long kb = -1;
+    if (std::FILE* f = std::fopen("/proc/self/status", "r")) {
+      char line[256];
+      while (std::fgets(line, sizeof line, f) != nullptr)
+        if (std::strncmp(line, "VmPeak:", 7) == 0) kb = std::atol(line + 7);
+      std::fclose(f);
+    }
+    return kb;
+  };
+  Bytes nested_arrays, nested_maps;
+  for (int i = 0; i < 16; ++i) nested_arrays.insert(nested_arrays.end(), {0xdd, 0x00, 0x0f, 0xff, 0xff});
+  for (int i = 0; i < 16; ++i) nested_maps.insert(nested_maps.end(), {0xde, 0xff, 0xff, 0xa1, 'k'});
+  const long before = vm_peak_kb();
+  for (const Bytes* m : {&nested_arrays, &nested_maps}) {
+    std::vector<float> v;
+    ActionsInfo info;
+    CHECK(decode_actions(m->data(), m->size(), &v, &info) == PolicyStatus::kProtocolError);
+    RequestMessage r;
+    CHECK(decode_request(m->data(), m->size(), &r) == PolicyStatus::kProtocolError);
+    Metadata md;
+    CHECK(decode_metadata(m->data(), m->size(), &md) == PolicyStatus::kProtocolError);
+  }
+  const long after = vm_peak_kb();
+  if (before > 0 && after > 0) CHECK(after - before < 64 * 1024);  // was about 530 MB
+  // A message with as many elements as bytes allow still decodes (the limit is not lower).
+  Mp ok;
+  ok.map(1);
+  ok.str("task");
+  ok.str("pick");
+  Metadata md;
+  CHECK(decode_metadata(ok.b.data(), ok.b.size(), &md) == PolicyStatus::kOk);
+  CHECK(md.task == "pick");
 }
 
 // ------------------------------------------------------------------------- client vs fake servers

@@ -20,6 +20,7 @@ class JepaModel {
 
   // Binds the weights in place; checks the file's sizes against Caps once.
   Error bind(const ModelView& v) {
+    bound_ = false;  // a failed (re)bind leaves the model unbound, never half-bound
     if (v.kind != kKind) return Error::kWrongModelKind;
     const ModelDims& d = v.dims;
     obs_ = static_cast<int>(d[kDimObs]);

@@ -28,6 +28,7 @@ class RssmModel {
   static constexpr ModelKind kKind = ModelKind::kRssm;
 
   Error bind(const ModelView& v) {
+    bound_ = false;  // a failed (re)bind leaves the model unbound, never half-bound
     if (v.kind != kKind) return Error::kWrongModelKind;
     const ModelDims& d = v.dims;
     obs_ = static_cast<int>(d[kDimObs]);

@@ -140,7 +140,10 @@ CanLogError parse_can_log_line(const char* s, std::size_t n, CanLogRecord* recor
   while (p < n && is_space(s[p])) ++p;
   std::size_t if_len = 0;
   while (p < n && !is_space(s[p])) {
-    if (if_len == kLogMaxInterface) return CanLogError::kBadInterface;
+    // A control character (NUL included) is no part of a name: the record's interface is
+    // a C string that must read back as the same name.
+    if (if_len == kLogMaxInterface || static_cast<unsigned char>(s[p]) < 0x20 || s[p] == 0x7F)
+      return CanLogError::kBadInterface;
     r.interface[if_len++] = s[p++];
   }
   if (if_len == 0) return CanLogError::kNoInterface;

@@ -549,6 +549,8 @@ LinkError decode_batch_request(const std::uint8_t* payload, std::size_t size, Ba
   }
   v.obs = p;
   v.prompt = reinterpret_cast<const char*>(p + 4 * v.obs_dim);
+  // The format's prompt is text without NUL (what encode_batch_request can send).
+  if (v.prompt_length > 0 && std::memchr(v.prompt, 0, v.prompt_length) != nullptr) return LinkError::kBadMessage;
   *out = v;
   return LinkError::kOk;
 }

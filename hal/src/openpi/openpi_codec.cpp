@@ -194,8 +194,13 @@ void copy_values(const Ndarray& nd, float* out) {
 // One whole message: trailing bytes are an error too.
 bool unpack_all(const std::uint8_t* bytes, std::size_t size, msgpack::object_handle* oh) {
   if (bytes == nullptr || size == 0 || size > kMaxMessageBytes) return false;
-  // Limits: maps/arrays/strings/bins as large as one message can hold, nesting 16.
-  const msgpack::unpack_limit limit(1u << 20, 1u << 16, kMaxMessageBytes, kMaxMessageBytes, 1u << 16, 16);
+  // Limits: maps/arrays/strings/bins as large as one message can hold, nesting 16. msgpack
+  // allocates an array's or map's elements when it reads the header, before their bytes:
+  // an element takes at least one byte (a pair two), so counts above that are refused
+  // there and a few header bytes cannot claim megabytes (5 bytes once took 24 MB).
+  const std::size_t elements = size < (1u << 20) ? size : (1u << 20);
+  const std::size_t pairs = size / 2 < (1u << 16) ? size / 2 : (1u << 16);
+  const msgpack::unpack_limit limit(elements, pairs, kMaxMessageBytes, kMaxMessageBytes, 1u << 16, 16);
   std::size_t off = 0;
   *oh = msgpack::unpack(reinterpret_cast<const char*>(bytes), size, off, nullptr, nullptr, limit);
   return off == size;
@@ -396,7 +401,9 @@ PolicyStatus encode_metadata(const Metadata& metadata, std::vector<std::uint8_t>
     Packer pk(sink);
     pk.pack_map(6);
     pack_str(pk, "task");
-    pack_str(pk, metadata.task.c_str());
+    // All of the task's bytes (a decoded task may hold a NUL; c_str() would cut it there).
+    pk.pack_str(static_cast<std::uint32_t>(metadata.task.size()));
+    pk.pack_str_body(metadata.task.data(), static_cast<std::uint32_t>(metadata.task.size()));
     pack_str(pk, "chunk_length");
     pk.pack_int(metadata.chunk_length);
     pack_str(pk, "action_dim");

@@ -6,6 +6,8 @@
 #include <cmath>
 #include <cstdio>
 #include <limits>
+#include <sstream>
+#include <string>
 
 #include "demos/demo_file.hpp"
 #include "experts/so101_cartesian.hpp"
@@ -254,4 +256,59 @@ TEST_CASE("demonstration files round-trip and refuse foreign or truncated files"
   d.observations.pop_back();  // sizes disagree
   CHECK_FALSE(write_demos(path, d, &error));
   std::remove(path.c_str());
+}
+
+// Found by fuzzing (fuzz/fuzz_demo_file.cpp): the reader trusted the metadata line. A file
+// without "episodes" (the first input below, as found) read a missing key of a const JSON
+// object (undefined behaviour: an assertion here); a key of the wrong type threw
+// nlohmann::json's type_error out of read_demos; a float or a too-large integer for an int
+// converted out of range (undefined / wrapped); start + length wrapped past 2^64; and
+// steps x dims was allocated before a single array byte was read (a 20-byte header asked
+// for terabytes). Each is now a refusal with a message.
+TEST_CASE("demonstration files: malformed metadata is refused with a message, never a crash") {
+  const auto read = [](const std::string& meta, const std::string& arrays, DemoSet* out, std::string* error) {
+    std::istringstream in("DREAMCHUNK-DEMOS 1\n" + meta + "\n" + arrays, std::ios::binary);
+    return read_demos(in, "fuzz.demos", out, error);
+  };
+  DemoSet r;
+  std::string error;
+  const std::string two_floats(8, '\0');
+  CHECK_FALSE(read("{\"action\":\"joint taervationnts (rad) x 3\",\"seed\":42,\"sigma_exposure\":0.2,\"steps\":1,"
+                   "\"task\":\"panda_insert_perturbed\"}",
+                   std::string("\0\0\0\0\0\0\x80\x3e\0\0\0\x3f\0\0\0\x80\0\0\0\xbf", 20), &r, &error));
+  CHECK(error == "fuzz.demos: bad dimensions");
+  // Without episodes the file is fine (the writer always writes the key, others may not).
+  REQUIRE(read("{\"steps\":1,\"obs_dim\":1,\"action_dim\":1}", two_floats, &r, &error));
+  CHECK(r.episodes.empty());
+  CHECK(r.observations.size() == 1);
+  for (const char* meta : {"{\"steps\":1,\"obs_dim\":1,\"action_dim\":1,\"task\":5}",
+                           "{\"steps\":1,\"obs_dim\":\"1\",\"action_dim\":1}",
+                           "{\"steps\":1,\"obs_dim\":1e300,\"action_dim\":1}",
+                           "{\"steps\":1,\"obs_dim\":4294967297,\"action_dim\":1}",
+                           "{\"steps\":1.5,\"obs_dim\":1,\"action_dim\":1}",
+                           "{\"steps\":-1,\"obs_dim\":1,\"action_dim\":1}",
+                           "{\"steps\":1,\"obs_dim\":1,\"action_dim\":1,\"seed\":-3}",
+                           "{\"steps\":1,\"obs_dim\":1,\"action_dim\":1,\"episodes\":5}",
+                           "{\"steps\":1,\"obs_dim\":1,\"action_dim\":1,\"episodes\":{\"a\":{}}}",
+                           "{\"steps\":1,\"obs_dim\":1,\"action_dim\":1,\"episodes\":[5]}",
+                           "{\"steps\":1,\"obs_dim\":1,\"action_dim\":1,\"episodes\":[{\"success\":1}]}",
+                           "[1,2,3]"}) {
+    CAPTURE(meta);
+    CHECK_FALSE(read(meta, two_floats, &r, &error));
+    CHECK(error == "fuzz.demos: bad metadata");
+  }
+  CHECK_FALSE(read("{\"steps\":1,\"obs_dim\":1,\"action_dim\":1,\"episodes\":[{\"start\":18446744073709551615,"
+                   "\"length\":1}]}",
+                   two_floats, &r, &error));
+  CHECK(error == "fuzz.demos: episode runs past the arrays");
+  // A header claiming more steps than the file holds: refused at the end of the bytes,
+  // nothing of its size allocated (also when steps x dims overflows).
+  for (const char* meta : {"{\"steps\":1000000000000,\"obs_dim\":1,\"action_dim\":1}",
+                           "{\"steps\":4611686018427387904,\"obs_dim\":4,\"action_dim\":1}",
+                           "{\"steps\":18446744073709551615,\"obs_dim\":2147483647,\"action_dim\":2147483647}"}) {
+    CAPTURE(meta);
+    CHECK_FALSE(read(meta, two_floats, &r, &error));
+    CHECK(error == "fuzz.demos: truncated arrays");
+    CHECK(r.observations.capacity() <= (1u << 19));
+  }
 }

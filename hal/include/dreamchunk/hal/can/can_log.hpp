@@ -32,7 +32,7 @@ enum class CanLogError : std::uint8_t {
   kNoTimestamp,      // no "(" at the start, or no ")"
   kBadTimestamp,     // not digits "." 6 digits, or too large
   kNoInterface,      // nothing between the timestamp and the frame
-  kBadInterface,     // longer than 15 characters
+  kBadInterface,     // longer than 15 characters, or a control character in it
   kNoFrame,          // the line ends after the interface
   kBadId,            // not 3 or 8 hex digits before '#'
   kIdOutOfRange,     // an extended id above 0x1FFFFFFF (without the error flag)

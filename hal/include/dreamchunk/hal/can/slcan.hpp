@@ -188,7 +188,7 @@ class SlcanBus final : public CanBus {
   int device_ts_ms_ = -1;
   CanFilter filters_[kMaxFilters] = {};
   int n_filters_ = 0;
-  std::uint32_t seen_garbage_ = 0, seen_dropped_ = 0, seen_overlong_ = 0;
+  std::uint32_t seen_dropped_ = 0, seen_overlong_ = 0;
   CanCounters counters_;
   SlcanCounters slcan_;
 };

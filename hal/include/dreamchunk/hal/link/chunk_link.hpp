@@ -380,7 +380,8 @@ LinkError encode_chunk_reply(std::uint32_t cycle, int candidates, int chunk_leng
                              std::size_t capacity, std::size_t* size);
 LinkError encode_error_reply(std::uint32_t cycle, std::uint16_t code, const char* text, std::uint8_t* out,
                              std::size_t capacity, std::size_t* size);
-// Decoders: kOk or kBadMessage (sizes disagree with the fields, reserved bits set).
+// Decoders: kOk or kBadMessage (sizes disagree with the fields, reserved bits set, a NUL
+// in a request's prompt).
 LinkError decode_batch_request(const std::uint8_t* payload, std::size_t size, BatchRequestView* out);
 LinkError decode_chunk_reply(const std::uint8_t* payload, std::size_t size, ChunkReplyView* out);
 LinkError decode_error_reply(const std::uint8_t* payload, std::size_t size, ErrorReplyView* out);
