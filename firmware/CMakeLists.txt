@@ -40,4 +40,5 @@ endif()
 if(CMAKE_SYSTEM_NAME STREQUAL "Linux")
   add_subdirectory(so101_linux)
   add_subdirectory(arm7_linux)  # dreamchunk-arm7: the 7-joint CAN arm firmware
+  add_subdirectory(rt_jitter)   # dreamchunk-rt-jitter: the real-time runner's jitter report
 endif()

@@ -49,6 +49,7 @@ target_compile_definitions(dc_sim PUBLIC DC_MODELS_DIR="${CMAKE_CURRENT_SOURCE_D
 
 add_subdirectory(servo_emu)
 add_subdirectory(can_emu)  # Damiao CAN arm emulator (dc_can_emu, dreamchunk can-emu)
+add_subdirectory(soak)  # dreamchunk-soak: 10^6 firmware ticks with faults, allocations counted
 add_subdirectory(policy_server)  # openpi WebSocket policy server (dc_openpi_server)
 
 if(DC_BUILD_BENCH)
