@@ -18,6 +18,13 @@
 // the simulation's model; Arm7CanConfig::gravity), so the emulator runs without its
 // --gravity-comp aid; --no-gravity turns it off (then run can-emu with --gravity-comp).
 // --board openarm has no model: no gravity torque.
+//
+// Faults: the board detects and holds at the motors' rate (boards/arm7/arm7_can_board.hpp:
+// `fault NAME joint=J` / `resumed after NAME` lines); the supervisor (firmware/supervisor.hpp,
+// docs/supervisor.md) takes the board's faults as its evidence at every task tick and
+// decides the task's state: one line per transition (`supervisor run -> fault
+// cause=joint_timeout tick=12`); the task restarts from the arm's pose when run resumes;
+// after --fault-exit-s seconds in the fault state the firmware exits (3 device, 4 bus).
 #include <errno.h>
 #include <sched.h>
 #include <sys/mman.h>
@@ -39,6 +46,7 @@
 #include "dreamchunk/firmware/linux/policy_sources.hpp"
 #include "dreamchunk/firmware/linux/policy_thread.hpp"
 #include "dreamchunk/firmware/policy_service.hpp"
+#include "dreamchunk/firmware/supervisor.hpp"
 #include "dreamchunk/hal/can/can_recorder.hpp"
 #include "dreamchunk/hal/can/slcan.hpp"
 #include "dreamchunk/hal/posix/file_can_log_sink.hpp"
@@ -68,7 +76,7 @@ using Caps = dc::Capacity<kMaxCandidates, kMaxChunk, kAct, kMaxObs, 256, 512>;
 using Channel = dc::firmware::PolicyChannel<Caps>;
 constexpr int kMaxTicks = 2000000;
 
-enum ExitCode { kExitOk = 0, kExitUsage = 1, kExitBus = 4, kExitModel = 5, kExitPolicy = 6 };
+enum ExitCode { kExitOk = 0, kExitUsage = 1, kExitDeviceFault = 3, kExitBus = 4, kExitModel = 5, kExitPolicy = 6 };
 using lfw::Method;
 
 struct Options : lfw::PolicySourceOptions {
@@ -92,6 +100,7 @@ struct Options : lfw::PolicySourceOptions {
   bool realtime = false;
   bool safety_filter = false;  // --safety-filter: the arm's SPEC limits between action and board
   const char* record = nullptr;  // can-utils log of every frame sent and received
+  double fault_exit_s = 10.0;    // --fault-exit-s: seconds in the supervisor's fault before exiting (0: never)
 };
 
 void usage(std::FILE* out) {
@@ -144,9 +153,11 @@ void usage(std::FILE* out) {
       "  --realtime               SCHED_FIFO priority 50 and mlockall\n"
       "Other:\n"
       "  --quiet                  no per-tick lines\n"
+      "  --fault-exit-s S         exit after S seconds in the supervisor's fault state (the board holds and retries\n"
+      "                           meanwhile; a hot motor needs time to cool): 3 device fault, 4 bus; default 10, 0 = never\n"
       "Gravity: --board panda feeds the Panda's gravity torque (the simulation's MJCF model, arm and hand) at the\n"
       "commanded q in tau_ff, clamped to tau_max; --board openarm has no model and feeds none.\n"
-      "Exit: 0 ok, 1 usage, 4 bus, 5 model, 6 policy source.\n");
+      "Exit: 0 ok, 1 usage, 3 device fault (--fault-exit-s), 4 bus, 5 model, 6 policy source.\n");
 }
 
 int parse_args(int argc, char** argv, Options* o) {
@@ -178,6 +189,7 @@ int parse_args(int argc, char** argv, Options* o) {
     else if (std::strcmp(a, "--chunk") == 0) o->chunk = std::atoi(v);
     else if (std::strcmp(a, "--horizon") == 0) o->horizon = std::atoi(v);
     else if (std::strcmp(a, "--delay") == 0) o->delay = std::atoi(v);
+    else if (std::strcmp(a, "--fault-exit-s") == 0) o->fault_exit_s = std::atof(v);
     else if (std::strcmp(a, "--method") == 0) {
       if (!lfw::parse_method(v, &o->method)) { std::fprintf(stderr, "unknown method %s\n", v); return -1; }
     } else if (lfw::parse_policy_source_option(a, v, o)) {
@@ -200,6 +212,7 @@ int parse_args(int argc, char** argv, Options* o) {
                     : o->horizon < 1 || o->horizon > o->chunk ? "--horizon out of range (1..chunk)"
                     : o->delay < 0 || o->delay >= o->horizon ? "--delay out of range (0..horizon-1)"
                     : o->connections < 1 || o->connections > 16 ? "--connections out of range (1..16)"
+                    : !(o->fault_exit_s >= 0.0 && o->fault_exit_s <= 86400.0) ? "--fault-exit-s out of range (0..86400)"
                     : nullptr;
   if (why != nullptr) {
     std::fprintf(stderr, "dreamchunk-arm7: %s (--help)\n", why);
@@ -224,6 +237,33 @@ struct Rig {
   dc::hal::PolicyLink* link = nullptr;
   int chunk = 10;
 };
+
+// The board as the control loop sees it: observe()'s status is the board's fault
+// (board_fault_status), not a single missed reply or a late sensor frame, because the
+// supervisor takes it as evidence: the board debounces its faults at the motors' rate.
+struct FaultStatusBoard {
+  arm7::Arm7CanBoard& board;
+  int observation_dim() const { return board.observation_dim(); }
+  Status observe(float* obs) {
+    board.observe(obs);
+    return arm7::board_fault_status(board.fault());
+  }
+  Status command(const float* a) { return board.command(a); }
+};
+
+void print_supervisor_counters(const dc::firmware::Supervisor& sup) {
+  namespace fw = dc::firmware;
+  const fw::SupervisorCounters& c = sup.counters();
+  std::printf(" supervisor_state=%s supervisor_cause=%s supervisor_transitions=%u supervisor_safe_holds=%u "
+              "supervisor_faults=%u supervisor_recoveries=%u supervisor_recovery_ticks_last=%u "
+              "supervisor_recovery_ticks_max=%u",
+              fw::supervisor_state_name(sup.state()), fw::fault_cause_name(sup.cause()), c.transitions, c.safe_holds,
+              c.faults, c.recoveries, c.last_recovery_ticks, c.max_recovery_ticks);
+  for (int i = 0; i < fw::kSupervisorStateCount; ++i)
+    std::printf(" supervisor_ticks_%s=%u", fw::supervisor_state_name(static_cast<fw::SupervisorState>(i)), c.state_ticks[i]);
+  for (int i = 1; i < fw::kFaultCauseCount; ++i)
+    std::printf(" supervisor_%s=%u", fw::fault_cause_name(static_cast<fw::FaultCause>(i)), c.entries[i]);
+}
 
 void print_arm_counters(const arm7::Arm7CanBoard& board) {
   const arm7::CanBoardCounters& b = board.counters();
@@ -279,7 +319,37 @@ int run(Rig& rig, const dc::ModelView& wm_view) {
     return kExitUsage;
   }
   lfw::EpisodeGate<Caps, Model> gate(source, &model, cc, rig.sensor);
-  dc::firmware::ControlLoop<arm7::Arm7CanBoard, kMaxObs, kAct> loop(board, gate, kAct);
+  FaultStatusBoard fault_board{board};
+  dc::firmware::ControlLoop<FaultStatusBoard, kMaxObs, kAct> loop(fault_board, gate, kAct);
+  namespace fw = dc::firmware;
+  fw::Supervisor supervisor;
+  supervisor.configure(fw::arm7_supervisor_config(static_cast<float>(o.rate_hz)));
+  // Each transition as one line; the task restarted from the arm's pose when run resumes
+  // (EpisodeGate: a pause of no ticks restarts the cycle at its next act).
+  struct Listener final : fw::SupervisorListener {
+    using Gate = decltype(gate);
+    Gate* episodes;
+    bool ran = false;
+    void supervisor_changed(const fw::Supervisor& s) override {
+      for (int i = 0; i < s.transitions(); ++i) {
+        const fw::SupervisorTransition& t = s.transition(i);
+        std::printf("supervisor %s -> %s cause=%s tick=%u\n", fw::supervisor_state_name(t.from),
+                    fw::supervisor_state_name(t.to), fw::fault_cause_name(t.cause), t.tick);
+        if (t.to == fw::SupervisorState::kRun) {
+          if (ran) {
+            episodes->set_paused(true);
+            episodes->set_paused(false);
+          }
+          ran = true;
+        }
+      }
+      std::fflush(stdout);
+    }
+  } listener;
+  listener.episodes = &gate;
+  loop.set_supervisor(&supervisor, &listener);
+  fw::PolicyLinkWatch link_watch(static_cast<std::uint32_t>(0.5 * o.rate_hz + 0.5));
+  const std::uint32_t fault_exit_ticks = static_cast<std::uint32_t>(o.fault_exit_s * o.rate_hz + 0.5);
   if (o.safety_filter) {
     // SPEC section 6's range (minus the margin), velocity, acceleration and jerk limits and
     // the gripper's width rate, at the task rate (panda::safety_config; docs/safety.md).
@@ -310,18 +380,42 @@ int run(Rig& rig, const dc::ModelView& wm_view) {
   std::uint64_t deadline = clock.now_us();
   std::uint32_t lockstep_waits = 0, lockstep_timeouts = 0, service_errors = 0, episode_restarts = 0, fault_events = 0;
   std::uint32_t resets_seen = 0, status_polls = 0, missed_seen = 0, cycles_since_poll = 5;
-  int ticks_run = 0, overruns = 0;
+  int ticks_run = 0, overruns = 0, exit_code = kExitOk;
   arm7::BoardFault last_fault = board.fault();
+  bool overran = false;  // a motor-rate cycle of the last tick missed its deadline
+  std::uint32_t faults_seen[arm7::kBoardFaultCount] = {};  // the board's fault counts at the last tick
   const int max_ticks = o.ticks > 0 ? o.ticks : kMaxTicks;
   for (int t = 0; t < max_ticks; ++t) {
     if (o.ticks == 0 && rig.sensor != nullptr && lfw::all_episodes_done(*rig.sensor)) break;
-    // A board holding after a fault pauses the task; it restarts from the arm's pose once
-    // the board streams again (EpisodeGate::set_paused).
-    const bool paused = board.state() == arm7::BoardState::kHolding || board.state() == arm7::BoardState::kDisabled;
-    gate.set_paused(paused);
-    if (paused) loop.scene_reset();  // the safety filter follows the held arm, commands nothing
     if (o.lockstep) lfw::lockstep_wait(source, clock, deadline_us, &lockstep_waits, &lockstep_timeouts);
-    const Status s = loop.tick();
+    // The tick's evidence: the board's fault now, or one that began and ended within the
+    // last tick's motor cycles (a 50 ms bus-off burst); the link and late batches as the
+    // last tick left them; the last tick's overrun. Homing passes at once: the board starts
+    // its stream at the measured pose, and the bench's episodes put the arm at the start pose.
+    fw::SupervisorInputs evidence;
+    evidence.started = board.state() != arm7::BoardState::kIdle;
+    evidence.homed = true;
+    {
+      bool began[arm7::kBoardFaultCount] = {};
+      for (int f = 0; f < arm7::kBoardFaultCount; ++f) {
+        began[f] = board.counters().fault_counts[f] != faults_seen[f];
+        faults_seen[f] = board.counters().fault_counts[f];
+      }
+      auto seen = [&](arm7::BoardFault f) { return board.fault() == f || began[static_cast<int>(f)]; };
+      evidence.bus_off = seen(arm7::BoardFault::kBusOff) || seen(arm7::BoardFault::kBusError);
+      evidence.joints_ok = !seen(arm7::BoardFault::kSilentJoint);
+      evidence.device_error = seen(arm7::BoardFault::kMotorFault) || seen(arm7::BoardFault::kMotorDisabled) ||
+                              seen(arm7::BoardFault::kOverTemperature);
+      const dc::firmware::PolicyCounters& pc = g_channel.counters();
+      std::uint32_t failed = 0;
+      for (int i = 1; i < dc::firmware::kPolicyStatusCount; ++i) failed += pc.failed[i];
+      const std::uint32_t age = cycle.request_pending() ? cycle.telemetry().tick - cycle.request().tick : 0;
+      evidence.policy_link_ok = link_watch.update(age, pc.batches_submitted, failed);
+    }
+    evidence.batch_late = cycle.telemetry().late;
+    evidence.tick_overrun = overran;
+    overran = false;
+    const Status s = loop.tick(evidence);
     if (!loop.commanded()) board.hold();  // no command: brake along the interpolator and stay
     if (gate.resets() != resets_seen) {
       // A new episode (the scene was reset): the arm is at the task's start pose, so the
@@ -373,6 +467,7 @@ int run(Rig& rig, const dc::ModelView& wm_view) {
         const std::uint64_t now = clock.now_us();
         if (now > deadline) {
           ++overruns;
+          overran = true;
           deadline = now;
         } else {
           lfw::sleep_until_us(deadline);
@@ -387,6 +482,13 @@ int run(Rig& rig, const dc::ModelView& wm_view) {
                   cycle.telemetry().chosen, static_cast<double>(cycle.telemetry().nearest_distance),
                   static_cast<double>(loop.observation()[0]), static_cast<double>(loop.observation()[arm7::kJoints]),
                   gate.episode());
+    if (fault_exit_ticks > 0 && supervisor.fault_ticks() >= fault_exit_ticks) {
+      const bool device = supervisor.cause() == fw::FaultCause::kDeviceError;
+      std::printf("%s after %u ticks in fault: cause=%s board=%s\n", device ? "device_fault" : "bus_lost",
+                  supervisor.fault_ticks(), fw::fault_cause_name(supervisor.cause()), board.fault_name());
+      exit_code = device ? kExitDeviceFault : kExitBus;
+      break;
+    }
   }
   worker.stop();
   const arm7::BoardFault final_fault = board.fault();
@@ -405,6 +507,8 @@ int run(Rig& rig, const dc::ModelView& wm_view) {
               status_polls, arm7::board_fault_name(final_fault),
               lfw::percentile(g_tick_us, ticks_run, 0.5), lfw::percentile(g_tick_us, ticks_run, 0.99));
   lfw::print_policy_counters(g_channel.counters(), g_channel.requests_served());
+  print_supervisor_counters(supervisor);
+  std::printf(" gated_actions=%u", lc.gated_actions);
   g_sources.print_counters();
   print_arm_counters(board);
   if (rig.recorder != nullptr) {
@@ -422,7 +526,7 @@ int run(Rig& rig, const dc::ModelView& wm_view) {
                 sc.malformed, sc.timeouts);
   }
   std::printf("\n");
-  return kExitOk;
+  return exit_code;
 }
 
 int run_kind(Rig& rig, const dc::ModelView& v) {

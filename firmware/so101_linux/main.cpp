@@ -15,7 +15,10 @@
 // Ticks are paced by absolute deadlines (--rate-hz), or by the emulator in --lockstep
 // (hardware in the loop: the simulator owns time, policy latency included). One line per
 // tick (bus cycle time, choice, counters) unless --quiet, and a summary; every bus and
-// policy error is named. `dreamchunk-so101 --help` documents the real-arm command line.
+// policy error is named. The supervisor (firmware/supervisor.hpp, docs/supervisor.md)
+// decides what the arm does when the bus, a servo, the policy link or a batch fails: one
+// line per transition (`supervisor run -> safe_hold cause=policy_link_lost tick=123`); after
+// --fault-exit-s seconds in its fault state the firmware exits (3 device fault, 4 bus lost). `dreamchunk-so101 --help` documents the real-arm command line.
 #include <errno.h>
 #include <sched.h>
 #include <sys/mman.h>
@@ -42,6 +45,7 @@
 #include "dreamchunk/firmware/linux/policy_thread.hpp"
 #include "dreamchunk/firmware/onboard_policy.hpp"
 #include "dreamchunk/firmware/policy_service.hpp"
+#include "dreamchunk/firmware/supervisor.hpp"
 #include "dreamchunk/hal/feetech/feetech_bus.hpp"
 #include "dreamchunk/hal/link/chunk_link.hpp"
 #include "dreamchunk/hal/posix/posix_serial.hpp"
@@ -106,6 +110,7 @@ struct Options : dc::firmware::linux_fw::PolicySourceOptions {
   bool quiet = false;
   bool configure = true;
   bool realtime = false;
+  double fault_exit_s = 1.0;  // --fault-exit-s: seconds in the supervisor's fault before exiting (0: never)
 };
 
 void usage(std::FILE* out) {
@@ -146,6 +151,9 @@ void usage(std::FILE* out) {
       "  --safety-filter          every goal within the calibrated range, the servo's speed (4.71 rad/s) and profile\n"
       "                           acceleration (39 rad/s^2) as a sequence, whatever the policy sends (off by default for\n"
       "                           now; dreamchunk eval --safety-filter runs the same filter)\n"
+      "  --fault-exit-s S         exit after S seconds (ticks at --rate-hz) in the supervisor's fault state: a servo\n"
+      "                           silent for 1/3 s (exit 4), a servo error bit (latched, torque off; exit 3); default 1,\n"
+      "                           0 = wait for the cause to clear (docs/supervisor.md)\n"
       "Time:\n"
       "  --ticks N                ticks to run (default 300; 0 = until the object sensor reports the episodes done)\n"
       "  --rate-hz R              tick rate, absolute deadlines (default 30); in --lockstep the simulated rate\n"
@@ -159,7 +167,8 @@ void usage(std::FILE* out) {
       "Other:\n"
       "  --measure CYCLES         bus read + write cycle figures instead of running\n"
       "  --quiet                  no per-tick lines\n"
-      "Exit: 0 ok, 1 usage, 2 calibration, 3 device fault, 4 bus lost, 5 model, 6 policy source.\n");
+      "Exit: 0 ok, 1 usage, 2 calibration, 3 device fault, 4 bus lost (at bring-up, or --fault-exit-s in the\n"
+      "supervisor's fault), 5 model, 6 policy source.\n");
 }
 
 // Returns 0 to run, 1 for --help, -1 for a usage error (with a message).
@@ -196,6 +205,7 @@ int parse_args(int argc, char** argv, Options* o) {
     else if (std::strcmp(a, "--retries") == 0) o->retries = std::atoi(v);
     else if (std::strcmp(a, "--timeout-margin-us") == 0) o->margin_us = static_cast<std::uint32_t>(std::strtoul(v, nullptr, 10));
     else if (std::strcmp(a, "--measure") == 0) o->measure = std::atoi(v);
+    else if (std::strcmp(a, "--fault-exit-s") == 0) o->fault_exit_s = std::atof(v);
     else {
       std::fprintf(stderr, "unknown option %s\n", a);
       return -1;
@@ -214,6 +224,7 @@ int parse_args(int argc, char** argv, Options* o) {
                     : o->retries < 0 || o->measure < 0 || o->measure > kMaxTicks || o->baud == 0 ? "bad bus option"
                     : o->connections < 1 || o->connections > 16 ? "--connections out of range (1..16)"
                     : o->simulated_latency && !o->lockstep ? "--simulated-latency needs --lockstep"
+                    : !(o->fault_exit_s >= 0.0 && o->fault_exit_s <= 86400.0) ? "--fault-exit-s out of range (0..86400)"
                     : nullptr;
   if (why != nullptr) {
     std::fprintf(stderr, "dreamchunk-so101: %s (--help)\n", why);
@@ -332,6 +343,34 @@ int measure(fe::FeetechBus& bus, const dc::hal::Clock& clock, const so101::Calib
   return kExitOk;
 }
 
+// The board as the control loop sees it: observe()'s status is the bus read's (the joints'),
+// not the object sensor's, because the supervisor takes it as the joints' evidence (a late
+// tracker frame is no joint timeout).
+struct JointStatusBoard {
+  so101::So101Board& board;
+  const TimedBus& bus;
+  int observation_dim() const { return board.observation_dim(); }
+  Status observe(float* obs) {
+    board.observe(obs);
+    return bus.last_read;
+  }
+  Status command(const float* q) { return board.command(q); }
+};
+
+void print_supervisor_counters(const dc::firmware::Supervisor& sup) {
+  namespace fw = dc::firmware;
+  const fw::SupervisorCounters& c = sup.counters();
+  std::printf(" supervisor_state=%s supervisor_cause=%s supervisor_transitions=%u supervisor_safe_holds=%u "
+              "supervisor_faults=%u supervisor_recoveries=%u supervisor_recovery_ticks_last=%u "
+              "supervisor_recovery_ticks_max=%u",
+              fw::supervisor_state_name(sup.state()), fw::fault_cause_name(sup.cause()), c.transitions, c.safe_holds,
+              c.faults, c.recoveries, c.last_recovery_ticks, c.max_recovery_ticks);
+  for (int i = 0; i < fw::kSupervisorStateCount; ++i)
+    std::printf(" supervisor_ticks_%s=%u", fw::supervisor_state_name(static_cast<fw::SupervisorState>(i)), c.state_ticks[i]);
+  for (int i = 1; i < fw::kFaultCauseCount; ++i)
+    std::printf(" supervisor_%s=%u", fw::fault_cause_name(static_cast<fw::FaultCause>(i)), c.entries[i]);
+}
+
 using Sensor = dc::firmware::linux_fw::Sensor;
 using dc::firmware::linux_fw::all_episodes_done;
 using dc::firmware::linux_fw::print_policy_counters;
@@ -381,7 +420,54 @@ int run(const Rig& rig, const dc::ModelView& wm_view) {
   const std::uint64_t period_us = static_cast<std::uint64_t>(1e6 / o.rate_hz);
   if (o.lockstep && o.simulated_latency) source.set_lockstep_period_us(static_cast<std::uint32_t>(period_us));
   dc::firmware::linux_fw::EpisodeGate<Caps, Model> gate(source, &model, cc, rig.sensor);
-  dc::firmware::ControlLoop<so101::So101Board, so101::kMaxObservation, kJ> loop(board, gate, kJ);
+  JointStatusBoard joint_board{board, timed};
+  dc::firmware::ControlLoop<JointStatusBoard, so101::kMaxObservation, kJ> loop(joint_board, gate, kJ);
+  // The supervisor (docs/supervisor.md): the SO-101's thresholds at the tick rate.
+  namespace fw = dc::firmware;
+  fw::Supervisor supervisor;
+  supervisor.configure(fw::so101_supervisor_config(static_cast<float>(o.rate_hz)));
+  // Each transition as one line; a fault's diagnosis and action; the task restarted from
+  // the arm's pose when run resumes (the cycle's plan predates the hold).
+  struct Listener final : fw::SupervisorListener {
+    fe::FeetechBus* bus;
+    const so101::Calibration* cal;
+    using Gate = decltype(gate);
+    Gate* episodes;
+    bool ran = false, torque_off = false;
+    void supervisor_changed(const fw::Supervisor& s) override {
+      for (int i = 0; i < s.transitions(); ++i) {
+        const fw::SupervisorTransition& t = s.transition(i);
+        std::printf("supervisor %s -> %s cause=%s tick=%u\n", fw::supervisor_state_name(t.from),
+                    fw::supervisor_state_name(t.to), fw::fault_cause_name(t.cause), t.tick);
+        if (t.to == fw::SupervisorState::kFault) {
+          if (t.cause == fw::FaultCause::kDeviceError) report_device_faults(*bus, cal->ids);
+          if (t.cause == fw::FaultCause::kJointTimeout) diagnose(*bus, *cal);
+        }
+        if (t.to == fw::SupervisorState::kHoming && torque_off) {
+          torque_off = bus->torque_enable(cal->ids, kJ, true) != Status::kOk;
+        }
+        if (t.to == fw::SupervisorState::kRun) {
+          if (ran) {
+            episodes->set_paused(true);  // a pause of no ticks: the cycle restarts at its next act
+            episodes->set_paused(false);
+          }
+          ran = true;
+        }
+      }
+      if (s.fault_action() == fw::FaultAction::kTorqueOff && !torque_off) {
+        bus->torque_enable(cal->ids, kJ, false);
+        torque_off = true;
+        std::printf("supervisor torque_off cause=%s\n", fw::fault_cause_name(s.cause()));
+      }
+      std::fflush(stdout);
+    }
+  } listener;
+  listener.bus = &bus;
+  listener.cal = &cal;
+  listener.episodes = &gate;
+  loop.set_supervisor(&supervisor, &listener);
+  fw::PolicyLinkWatch link_watch(static_cast<std::uint32_t>(0.5 * o.rate_hz + 0.5));
+  const std::uint32_t fault_exit_ticks = static_cast<std::uint32_t>(o.fault_exit_s * o.rate_hz + 0.5);
   if (o.safety_filter) {
     // The calibrated range, the servo's speed and profile acceleration at the tick rate
     // (So101Board::safety_config; core/include/dreamchunk/safety_filter.hpp).
@@ -407,7 +493,8 @@ int run(const Rig& rig, const dc::ModelView& wm_view) {
   float q_min[kJ], q_max[kJ];
   for (int j = 0; j < kJ; ++j) q_min[j] = q_max[j] = so101::So101Board::counts_to_rad(cal.joint[j], rig.start[j]);
   std::uint64_t deadline = clock.now_us();
-  int lost_in_a_row = 0, overruns = 0, exit_code = kExitOk, ticks_run = 0;
+  int overruns = 0, exit_code = kExitOk, ticks_run = 0;
+  bool overran = false;  // the last tick missed its deadline (the supervisor's tick_overrun)
   std::uint32_t lockstep_waits = 0, lockstep_timeouts = 0, hold_writes = 0, hold_locks = 0, resets_seen = 0;
   const int max_ticks = o.ticks > 0 ? o.ticks : kMaxTicks;
   for (int t = 0; t < max_ticks; ++t) {
@@ -415,7 +502,23 @@ int run(const Rig& rig, const dc::ModelView& wm_view) {
     // The simulator owns time: the batch due at this phase is waited for before the tick
     // starts (bounded), as `dreamchunk eval` hands it over d ticks after its request.
     if (o.lockstep) dc::firmware::linux_fw::lockstep_wait(source, clock, deadline_us, &lockstep_waits, &lockstep_timeouts);
-    Status s = loop.tick();
+    // The tick's evidence: bring-up is done and the SO-101 has no homing of its own (the
+    // operator, or the bench's emulator, puts the arm at the task's start pose: homing passes
+    // at once); the link and late batches as the last tick left them; the last overrun.
+    fw::SupervisorInputs evidence;
+    evidence.started = true;
+    evidence.homed = true;
+    {
+      const dc::firmware::PolicyCounters& pc = g_channel.counters();
+      std::uint32_t failed = 0;
+      for (int i = 1; i < dc::firmware::kPolicyStatusCount; ++i) failed += pc.failed[i];
+      const std::uint32_t age =
+          cycle.request_pending() ? cycle.telemetry().tick - cycle.request().tick : 0;
+      evidence.policy_link_ok = link_watch.update(age, pc.batches_submitted, failed);
+    }
+    evidence.batch_late = cycle.telemetry().late;
+    evidence.tick_overrun = overran;
+    Status s = loop.tick(evidence);
     if (gate.resets() != resets_seen) {
       // A new episode: the scene was reset, the last command was the old scene's.
       resets_seen = gate.resets();
@@ -453,25 +556,23 @@ int run(const Rig& rig, const dc::ModelView& wm_view) {
                   t, timed.read_us + timed.write_us, timed.read_us, timed.write_us, dc::hal::status_name(s),
                   cycle.telemetry().chosen, static_cast<double>(cycle.telemetry().nearest_distance), c.retries,
                   c.timeouts, c.bad_checksums, static_cast<double>(q[0]), timed.last_goal[0]);
-    if (s == Status::kDeviceFault) {
-      // A servo reports a fault (an overload latches until a power cycle): stop here.
-      report_device_faults(bus, cal.ids);
-      bus.torque_enable(cal.ids, kJ, false);
-      exit_code = kExitDeviceFault;
+    if (fault_exit_ticks > 0 && supervisor.fault_ticks() >= fault_exit_ticks) {
+      // In the fault for --fault-exit-s: a servo error bit (latched: an overload holds until
+      // the servo's torque is re-enabled) or a bus that stopped answering.
+      const bool device = supervisor.cause() == fw::FaultCause::kDeviceError;
+      std::printf("%s after %u ticks in fault: cause=%s last_read=%s\n", device ? "device_fault" : "bus_lost",
+                  supervisor.fault_ticks(), fw::fault_cause_name(supervisor.cause()),
+                  dc::hal::status_name(timed.last_read));
+      exit_code = device ? kExitDeviceFault : kExitBusLost;
       break;
     }
-    lost_in_a_row = timed.last_read == Status::kOk ? 0 : lost_in_a_row + 1;
-    if (lost_in_a_row >= 10) {
-      std::printf("bus_lost after %d failed reads in a row: %s\n", lost_in_a_row, dc::hal::status_name(timed.last_read));
-      diagnose(bus, cal);
-      exit_code = kExitBusLost;
-      break;
-    }
+    overran = false;
     if (o.lockstep) continue;
     deadline += period_us;
     const std::uint64_t now = clock.now_us();
     if (now > deadline) {
       ++overruns;
+      overran = true;
       deadline = now;  // do not try to catch up: the next tick is one period from now
     } else {
       sleep_until_us(deadline);
@@ -495,6 +596,8 @@ int run(const Rig& rig, const dc::ModelView& wm_view) {
               lockstep_timeouts, static_cast<double>(motion), overruns, percentile(g_cycle_us, ticks_run, 0.5),
               percentile(g_cycle_us, ticks_run, 0.99));
   print_policy_counters(g_channel.counters(), g_channel.requests_served());
+  print_supervisor_counters(supervisor);
+  std::printf(" gated_actions=%u", lc.gated_actions);
   if (loop.safety_on()) {
     const dc::SafetyCounters& sf = loop.safety().counters();
     std::printf(" safety_commands=%u safety_position_clamped=%u safety_velocity_limited=%u "

@@ -5,3 +5,6 @@ target_include_directories(firmware_policy_service PRIVATE ${PROJECT_SOURCE_DIR}
 dc_add_doctest(NAME firmware_joint_interpolator SOURCES test_joint_interpolator.cpp LIBS dc_firmware)
 # The control loop with the safety filter between the source and the board.
 dc_add_doctest(NAME firmware_control_loop_safety SOURCES test_control_loop_safety.cpp LIBS dc_firmware)
+# The supervisor state machine: every transition and cause, priorities, a property test,
+# and the control loop with it (header-only).
+dc_add_doctest(NAME firmware_supervisor SOURCES test_supervisor.cpp LIBS dc_firmware)

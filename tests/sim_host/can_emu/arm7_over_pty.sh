@@ -58,6 +58,8 @@ run clean 2
 [ "$(field clean fault_events)" = 0 ] || fail "clean: fault events $(field clean fault_events)"
 [ "$(field clean can_timeouts)" = 0 ] || fail "clean: CAN reply timeouts $(field clean can_timeouts)"
 [ "$(field clean acted)" -gt 20 ] || fail "clean: only $(field clean acted) ticks acted"
+[ "$(field clean supervisor_faults)" = 0 ] || fail "clean: supervisor faults $(field clean supervisor_faults)"
+[ "$(field clean supervisor_safe_holds)" = 0 ] || fail "clean: supervisor safe holds $(field clean supervisor_safe_holds)"
 [ "$(field clean stream_cycles)" -gt 2000 ] || fail "clean: only $(field clean stream_cycles) stream cycles"
 echo "clean: $(num clean episodes) episodes, $(num clean successes) successes, $(field clean ticks) ticks," \
   "$(field clean stream_cycles) stream cycles, faults 0"
@@ -98,7 +100,10 @@ grep -q '^resumed after ' "$OUT/silent.fw.out" || fail "silent: the stream did n
 [ "$(field silent final_fault)" = none ] || fail "silent: ends in $(field silent final_fault)"
 [ "$(num silent episodes)" = 1 ] || fail "silent: the episode did not run to its end"
 [ "$(field silent task_resumes)" -ge 1 ] || fail "silent: the task was not restarted after the hold"
-echo "silent: $(grep -E '^(fault|resumed)' "$OUT/silent.fw.out" | tr '\n' ';') hold_cycles=$(field silent hold_cycles)" \
+grep -q '^supervisor run -> fault cause=joint_timeout tick=' "$OUT/silent.fw.out" || fail "silent: no supervisor fault: $(grep '^supervisor' "$OUT/silent.fw.out")"
+grep -q '^supervisor homing -> run cause=none tick=[1-9]' "$OUT/silent.fw.out" || fail "silent: the supervisor did not return to run"
+[ "$(field silent supervisor_state)" = run ] || fail "silent: the supervisor ends in $(field silent supervisor_state)"
+echo "silent: $(grep -E '^(fault|resumed|supervisor)' "$OUT/silent.fw.out" | tr '\n' ';') hold_cycles=$(field silent hold_cycles)" \
   "recoveries=$(field silent board_recoveries) paused_ticks=$(field silent paused_ticks)"
 
 run busoff 1 --fault-bus-off 1:0.05
@@ -107,5 +112,7 @@ grep -q '^resumed after ' "$OUT/busoff.fw.out" || fail "busoff: the stream did n
 [ "$(field busoff board_recoveries)" -ge 1 ] || fail "busoff: no recovery"
 [ "$(field busoff final_fault)" = none ] || fail "busoff: ends in $(field busoff final_fault)"
 [ "$(num busoff episodes)" = 1 ] || fail "busoff: the episode did not run to its end"
+grep -q '^supervisor run -> fault cause=bus_off tick=' "$OUT/busoff.fw.out" || fail "busoff: no supervisor fault: $(grep '^supervisor' "$OUT/busoff.fw.out")"
+[ "$(field busoff supervisor_state)" = run ] || fail "busoff: the supervisor ends in $(field busoff supervisor_state)"
 echo "busoff: $(grep -E '^(fault|resumed)' "$OUT/busoff.fw.out" | tr '\n' ';') status_polls=$(field busoff status_polls)"
 echo PASS

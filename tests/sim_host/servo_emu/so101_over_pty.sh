@@ -2,8 +2,10 @@
 # The SO-101 firmware (dreamchunk-so101) runs DREAM-Chunk closed loop over the real
 # serial driver against `dreamchunk servo-emu` on a pty: clean, with dropped and
 # corrupted replies, with an overload, a vanished servo, a duplicate id, and the bus
-# cycle measurement. Checks closed-loop motion, retries and named faults, and that the
-# emulator never received a goal outside the calibrated range.
+# cycle measurement. Checks closed-loop motion, retries and named faults, the supervisor's
+# transitions (docs/supervisor.md: a fault-free run stays in run; the overload and the
+# vanished servo are its faults, and the firmware exits after --fault-exit-s in them), and
+# that the emulator never received a goal outside the calibrated range.
 # Usage: so101_over_pty.sh path/to/dreamchunk path/to/dreamchunk-so101 calibration.json
 set -euo pipefail
 emu_bin=$1
@@ -81,6 +83,9 @@ gt "$(field acted)" 290 || fail "clean: the loop acted on $(field acted) ticks"
 [ "$(emu_stat out_of_calibration_goals clean)" -eq 0 ] || fail "clean: goals outside the calibrated range"
 [ "$(emu_stat out_of_limit_goals clean)" -eq 0 ] || fail "clean: goals outside the angle limits"
 [ "$(servo_min goals_written clean)" -ge 290 ] || fail "clean: goals were not written every tick"
+[ "$(field supervisor_faults)" -eq 0 ] || fail "clean: supervisor faults $(field supervisor_faults)"
+[ "$(field supervisor_state)" = run ] || fail "clean: the supervisor ends in $(field supervisor_state)"
+grep -q '^supervisor homing -> run cause=none tick=0$' "$tmp/fw.out" || fail "clean: the supervisor did not start in run"
 echo "clean:   motion $(field motion_rad) rad, clamped $(field clamped_commands), bus median $(field bus_us_median) us, retries $(field retries)"
 
 # 2. Dropped and corrupted replies: retried, named, counted; still closed loop, still in range.
@@ -95,17 +100,25 @@ gt "$(emu_stat corrupted_replies faulty)" 0 || fail "faulty: the emulator corrup
 [ "$(emu_stat out_of_calibration_goals faulty)" -eq 0 ] || fail "faulty: goals outside the calibrated range"
 echo "faulty:  retries $(field retries), timeouts $(field timeouts), bad_checksums $(field bad_checksums), failed $(field failed), motion $(field motion_rad) rad"
 
-# 3. Overload: the latched error bit is named, the firmware stops (exit 3).
+# 3. Overload: the latched error bit is named, the supervisor's fault turns the torque off
+# in that tick, and the firmware stops after --fault-exit-s (default 1 s = 100 ticks; exit 3).
 run overload "--fault-overload 3@0.5" --ticks 300 --rate-hz 100 --quiet
 [ "$rc" -eq 3 ] || fail "overload: exit $rc, expected 3"
 grep -q 'device_fault servo=3 error=0x20 faults=overload' "$tmp/fw.out" || fail "overload: fault not named"
+grep -q '^supervisor run -> fault cause=device_error tick=' "$tmp/fw.out" || fail "overload: no supervisor fault"
+grep -q '^supervisor torque_off cause=device_error' "$tmp/fw.out" || fail "overload: the torque stayed on"
+grep -q '^device_fault after 100 ticks in fault: cause=device_error' "$tmp/fw.out" || fail "overload: no exit after the fault time"
+[ "$(field supervisor_device_error)" -eq 1 ] || fail "overload: supervisor_device_error $(field supervisor_device_error)"
 [ "$(emu_stat out_of_calibration_goals overload)" -eq 0 ] || fail "overload: goals outside the calibrated range"
 echo "overload: $(grep device_fault "$tmp/fw.out")"
 
-# 4. A servo vanishes: bus lost (exit 4), the missing servo is named.
+# 4. A servo vanishes: 1/3 s without it is the supervisor's joint_timeout fault (the missing
+# servo is named), then bus lost after --fault-exit-s (exit 4).
 run vanish "--fault-vanish 4@0.5" --ticks 300 --rate-hz 100 --quiet
 [ "$rc" -eq 4 ] || fail "vanish: exit $rc, expected 4"
 grep -q 'diagnose servo=4 joint=wrist_flex status=timeout' "$tmp/fw.out" || fail "vanish: servo not named"
+grep -q '^supervisor run -> fault cause=joint_timeout tick=' "$tmp/fw.out" || fail "vanish: no supervisor fault"
+grep -q '^bus_lost after 100 ticks in fault: cause=joint_timeout' "$tmp/fw.out" || fail "vanish: no exit after the fault time"
 echo "vanish:  $(grep diagnose "$tmp/fw.out")"
 
 # 5. Duplicate id: replies collide, named as corrupt replies of that id; no motion starts.

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdint>
 
+#include "dreamchunk/firmware/supervisor.hpp"
 #include "dreamchunk/hal/status.hpp"
 #include "dreamchunk/safety_filter.hpp"
 
@@ -30,6 +31,10 @@ struct LoopCounters {
   std::uint32_t command_errors = 0;
   std::uint32_t non_finite_actions = 0;  // refused before reaching the board
   std::uint32_t braking_ticks = 0;       // ticks without an action whose command brakes the motion (safety filter)
+  // With a supervisor (set_supervisor):
+  std::uint32_t gated_actions = 0;       // the source's actions dropped because the state was not kRun
+  std::uint32_t homing_ticks = 0;        // ticks that commanded the move to the home pose
+  std::uint32_t source_skipped = 0;      // ticks the source did not run (startup, homing, fault)
 };
 
 // Who is told when the scene was reset (a new episode, the operator moved the arm, a
@@ -42,6 +47,18 @@ class SceneResetListener {
   ~SceneResetListener() = default;
 };
 
+// Told after every supervisor step that changed something (before the source acts), so a
+// firmware can print the transition, turn the torque off, or restart its source: a source
+// that planned from observations before a hold should start again when kRun resumes
+// (EpisodeGate: set_paused(true) then set_paused(false) restarts its cycle at its next act).
+class SupervisorListener {
+ public:
+  virtual void supervisor_changed(const Supervisor& s) = 0;
+
+ protected:
+  ~SupervisorListener() = default;
+};
+
 // Board: observation_dim(), observe(float*), command(const float*) -> hal::Status.
 //
 // The safety filter (core/include/dreamchunk/safety_filter.hpp), on after enable_safety()
@@ -51,6 +68,17 @@ class SceneResetListener {
 // filter starts there at the first tick and after every scene_reset(). A tick without an
 // action brakes the commanded motion to rest within the limits (a command while it still
 // moves, then holds: no command, the board keeps its last goal).
+//
+// The supervisor (firmware/supervisor.hpp, docs/supervisor.md), after set_supervisor(), in
+// tick(evidence): observe -> step the supervisor -> the source acts (in kRun and kSafeHold)
+// -> only kRun lets its action through; every other state brakes through the safety filter
+// (when it is on) and then commands nothing. The loop adds to the caller's evidence what it
+// sees itself: observe()'s status (kDeviceFault: device_error; any other error: a joint
+// did not answer; a board whose observe() mixes in other devices' status wraps it) and
+// whether the source had an action (the previous tick's: the step comes before act). In
+// kHoming with a home pose (set_home) it drives the filter there and reports homed itself;
+// without one homing passes when the caller says homed (boards with no notion of homing).
+// Without a supervisor tick() is exactly what it was.
 template <class Board, int kMaxObs, int kMaxAction>
 class ControlLoop final : public SceneResetListener {
  public:
@@ -70,7 +98,36 @@ class ControlLoop final : public SceneResetListener {
   void disable_safety() { safety_on_ = false; }
   void scene_reset() override { need_reset_ = true; }
 
+  // The supervisor this loop steps in tick(evidence) (null: none); the listener is told of
+  // every change. The supervisor must be configure()d by the caller.
+  void set_supervisor(Supervisor* s, SupervisorListener* listener = nullptr) {
+    supervisor_ = s;
+    listener_ = listener;
+    last_have_action_ = true;
+  }
+  // The start / home pose for kHoming (action_dim joint positions), reached within
+  // tolerance_rad of the measurement. Needs the safety filter (the move is its braking-
+  // limited profile): kBadConfig without it, or for a non-finite pose or tolerance.
+  Error set_home(const float* q, float tolerance_rad) {
+    if (!safety_on_ || q == nullptr || !(tolerance_rad > 0.0f) || !std::isfinite(tolerance_rad)) return Error::kBadConfig;
+    for (int i = 0; i < action_dim_; ++i)
+      if (!std::isfinite(q[i])) return Error::kBadConfig;
+    for (int i = 0; i < action_dim_; ++i) home_[i] = q[i];
+    home_tolerance_ = tolerance_rad;
+    home_set_ = true;
+    home_reached_ = false;
+    return Error::kOk;
+  }
+  void clear_home() { home_set_ = false; }
+
+  // Without a supervisor: the tick below. With one: tick(evidence) with started and homed.
   hal::Status tick() {
+    if (supervisor_ != nullptr) {
+      SupervisorInputs in;
+      in.started = true;
+      in.homed = true;
+      return tick(in);
+    }
     ++counters_.ticks;
     const hal::Status s = board_.observe(obs_);
     if (s != hal::Status::kOk) ++counters_.observe_errors;
@@ -112,6 +169,74 @@ class ControlLoop final : public SceneResetListener {
     return s != hal::Status::kOk ? s : c;
   }
 
+  // One supervised tick; evidence is the caller's part of the inputs (started, homed, the
+  // link, late batches, overruns, bus-off and whatever it knows of joints and devices).
+  hal::Status tick(const SupervisorInputs& evidence) {
+    if (supervisor_ == nullptr) return tick();
+    ++counters_.ticks;
+    const hal::Status s = board_.observe(obs_);
+    if (s != hal::Status::kOk) ++counters_.observe_errors;
+    SupervisorInputs in = evidence;
+    if (s == hal::Status::kDeviceFault) {
+      in.device_error = true;
+    } else if (s != hal::Status::kOk) {
+      in.joints_ok = false;
+    }
+    in.have_action = last_have_action_;
+    if (home_set_ && supervisor_->state() == SupervisorState::kHoming) in.homed = home_reached_ && near_home();
+    const SupervisorState before = supervisor_->state();
+    const SupervisorState state = supervisor_->step(in);
+    if (state == SupervisorState::kHoming && before != SupervisorState::kHoming) {
+      need_reset_ = true;  // the filter starts again where the arm is measured
+      home_reached_ = false;
+    }
+    if (listener_ != nullptr && supervisor_->transitions() > 0) listener_->supervisor_changed(*supervisor_);
+    acted_ = false;
+    commanded_ = false;
+    if (supervisor_->source_runs()) {
+      bool a = source_.act(obs_, board_.observation_dim(), action_, action_dim_);
+      if (a) {
+        for (int i = 0; i < action_dim_; ++i) {
+          if (!std::isfinite(action_[i])) {
+            ++counters_.non_finite_actions;
+            a = false;
+          }
+        }
+      }
+      last_have_action_ = a;
+      acted_ = a && state == SupervisorState::kRun;
+      if (a && !acted_) ++counters_.gated_actions;
+    } else {
+      ++counters_.source_skipped;
+    }
+    const float* out = action_;
+    if (safety_on_) {
+      if (need_reset_ && safety_.reset(obs_) == Error::kOk) need_reset_ = false;
+      if (need_reset_) acted_ = false;
+      if (!need_reset_ && state == SupervisorState::kHoming && home_set_) {
+        safety_.filter(home_, command_);
+        home_reached_ = true;
+        for (int i = 0; i < action_dim_; ++i)
+          if (command_[i] != home_[i]) home_reached_ = false;
+        ++counters_.homing_ticks;
+        return command_board(s, command_);
+      }
+      if (acted_) {
+        safety_.filter(action_, command_);
+        out = command_;
+      } else if (!need_reset_ && safety_.brake(command_)) {
+        ++counters_.braking_ticks;
+        ++counters_.hold_ticks;
+        return command_board(s, command_);
+      }
+    }
+    if (!acted_) {
+      ++counters_.hold_ticks;  // the board keeps its last goal
+      return s;
+    }
+    return command_board(s, out);
+  }
+
   const float* observation() const { return obs_; }
   const float* action() const { return action_; }  // the source's action (before the filter)
   // What the board was sent this tick (the filtered action, or a braking command).
@@ -121,8 +246,24 @@ class ControlLoop final : public SceneResetListener {
   bool safety_on() const { return safety_on_; }
   const Safety& safety() const { return safety_; }
   const LoopCounters& counters() const { return counters_; }
+  const Supervisor* supervisor() const { return supervisor_; }
+  bool home_set() const { return home_set_; }
 
  private:
+  hal::Status command_board(hal::Status observed, const float* out) {
+    const hal::Status c = board_.command(out);
+    commanded_ = true;
+    if (c != hal::Status::kOk) ++counters_.command_errors;
+    return observed != hal::Status::kOk ? observed : c;
+  }
+  bool near_home() const {
+    for (int i = 0; i < action_dim_; ++i) {
+      const float d = obs_[i] - home_[i];
+      if (!(d <= home_tolerance_ && -d <= home_tolerance_)) return false;
+    }
+    return true;
+  }
+
   Board& board_;
   ActionSource& source_;
   int action_dim_;
@@ -135,6 +276,13 @@ class ControlLoop final : public SceneResetListener {
   bool commanded_ = false;
   bool safety_on_ = false;
   bool need_reset_ = true;
+  Supervisor* supervisor_ = nullptr;
+  SupervisorListener* listener_ = nullptr;
+  bool last_have_action_ = true;
+  float home_[kMaxAction] = {};
+  float home_tolerance_ = 0.0f;
+  bool home_set_ = false;
+  bool home_reached_ = false;
 };
 
 }  // namespace firmware
