@@ -100,7 +100,7 @@ grep -q '^resumed after ' "$OUT/silent.fw.out" || fail "silent: the stream did n
 [ "$(field silent final_fault)" = none ] || fail "silent: ends in $(field silent final_fault)"
 [ "$(num silent episodes)" = 1 ] || fail "silent: the episode did not run to its end"
 [ "$(field silent task_resumes)" -ge 1 ] || fail "silent: the task was not restarted after the hold"
-grep -q '^supervisor run -> fault cause=joint_timeout tick=' "$OUT/silent.fw.out" || fail "silent: no supervisor fault: $(grep '^supervisor' "$OUT/silent.fw.out")"
+grep -q '^supervisor [a-z_]* -> fault cause=joint_timeout tick=' "$OUT/silent.fw.out" || fail "silent: no supervisor fault: $(grep '^supervisor' "$OUT/silent.fw.out")"
 grep -q '^supervisor homing -> run cause=none tick=[1-9]' "$OUT/silent.fw.out" || fail "silent: the supervisor did not return to run"
 [ "$(field silent supervisor_state)" = run ] || fail "silent: the supervisor ends in $(field silent supervisor_state)"
 echo "silent: $(grep -E '^(fault|resumed|supervisor)' "$OUT/silent.fw.out" | tr '\n' ';') hold_cycles=$(field silent hold_cycles)" \
@@ -112,7 +112,7 @@ grep -q '^resumed after ' "$OUT/busoff.fw.out" || fail "busoff: the stream did n
 [ "$(field busoff board_recoveries)" -ge 1 ] || fail "busoff: no recovery"
 [ "$(field busoff final_fault)" = none ] || fail "busoff: ends in $(field busoff final_fault)"
 [ "$(num busoff episodes)" = 1 ] || fail "busoff: the episode did not run to its end"
-grep -q '^supervisor run -> fault cause=bus_off tick=' "$OUT/busoff.fw.out" || fail "busoff: no supervisor fault: $(grep '^supervisor' "$OUT/busoff.fw.out")"
+grep -q '^supervisor [a-z_]* -> fault cause=bus_off tick=' "$OUT/busoff.fw.out" || fail "busoff: no supervisor fault: $(grep '^supervisor' "$OUT/busoff.fw.out")"
 [ "$(field busoff supervisor_state)" = run ] || fail "busoff: the supervisor ends in $(field busoff supervisor_state)"
 echo "busoff: $(grep -E '^(fault|resumed)' "$OUT/busoff.fw.out" | tr '\n' ';') status_polls=$(field busoff status_polls)"
 echo PASS

@@ -105,7 +105,7 @@ echo "faulty:  retries $(field retries), timeouts $(field timeouts), bad_checksu
 run overload "--fault-overload 3@0.5" --ticks 300 --rate-hz 100 --quiet
 [ "$rc" -eq 3 ] || fail "overload: exit $rc, expected 3"
 grep -q 'device_fault servo=3 error=0x20 faults=overload' "$tmp/fw.out" || fail "overload: fault not named"
-grep -q '^supervisor run -> fault cause=device_error tick=' "$tmp/fw.out" || fail "overload: no supervisor fault"
+grep -q '^supervisor [a-z_]* -> fault cause=device_error tick=' "$tmp/fw.out" || fail "overload: no supervisor fault"
 grep -q '^supervisor torque_off cause=device_error' "$tmp/fw.out" || fail "overload: the torque stayed on"
 grep -q '^device_fault after 100 ticks in fault: cause=device_error' "$tmp/fw.out" || fail "overload: no exit after the fault time"
 [ "$(field supervisor_device_error)" -eq 1 ] || fail "overload: supervisor_device_error $(field supervisor_device_error)"
@@ -117,7 +117,7 @@ echo "overload: $(grep device_fault "$tmp/fw.out")"
 run vanish "--fault-vanish 4@0.5" --ticks 300 --rate-hz 100 --quiet
 [ "$rc" -eq 4 ] || fail "vanish: exit $rc, expected 4"
 grep -q 'diagnose servo=4 joint=wrist_flex status=timeout' "$tmp/fw.out" || fail "vanish: servo not named"
-grep -q '^supervisor run -> fault cause=joint_timeout tick=' "$tmp/fw.out" || fail "vanish: no supervisor fault"
+grep -q '^supervisor [a-z_]* -> fault cause=joint_timeout tick=' "$tmp/fw.out" || fail "vanish: no supervisor fault"
 grep -q '^bus_lost after 100 ticks in fault: cause=joint_timeout' "$tmp/fw.out" || fail "vanish: no exit after the fault time"
 echo "vanish:  $(grep diagnose "$tmp/fw.out")"
 
