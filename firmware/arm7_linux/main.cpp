@@ -45,6 +45,7 @@
 #include "dreamchunk/firmware/linux/cycle_options.hpp"
 #include "dreamchunk/firmware/linux/policy_sources.hpp"
 #include "dreamchunk/firmware/linux/policy_thread.hpp"
+#include "dreamchunk/firmware/linux/rt_runner.hpp"
 #include "dreamchunk/firmware/policy_service.hpp"
 #include "dreamchunk/firmware/supervisor.hpp"
 #include "dreamchunk/hal/can/can_recorder.hpp"
@@ -150,7 +151,7 @@ void usage(std::FILE* out) {
       "  --ticks N                task ticks (default 300; 0 = until the object sensor reports the episodes done)\n"
       "  --rate-hz R              task rate (default 10)\n"
       "  --lockstep               the emulator owns time: sub_steps_per_tick() services per tick, unpaced\n"
-      "  --realtime               SCHED_FIFO priority 50 and mlockall\n"
+      "  --realtime               SCHED_FIFO priority 50, mlockall, the stack pre-faulted (each refusal named)\n"
       "Other:\n"
       "  --quiet                  no per-tick lines\n"
       "  --fault-exit-s S         exit after S seconds in the supervisor's fault state (the board holds and retries\n"
@@ -225,6 +226,7 @@ Channel g_channel;
 lfw::PolicySources<Caps> g_sources;
 alignas(64) std::uint8_t g_wm_file[4 << 20];
 std::uint32_t g_tick_us[kMaxTicks];  // wall time of each tick's services (the CAN part)
+lfw::PeriodicTimer g_timer;          // the real-time pacing of the motor-rate stream (static: 160 KB of histograms)
 
 struct Rig {
   const Options* o = nullptr;
@@ -377,7 +379,9 @@ int run(Rig& rig, const dc::ModelView& wm_view) {
 
   const int sub_steps = board.sub_steps_per_tick();
   const std::uint64_t stream_us = rig.config.stream_period_us;
-  std::uint64_t deadline = clock.now_us();
+  // Real time: the motor-rate stream paced by absolute deadlines on CLOCK_MONOTONIC; an
+  // overrun skips the periods it took and counts them (firmware/linux/rt_runner.hpp).
+  if (!o.lockstep) g_timer.start(stream_us * 1000u);
   std::uint32_t lockstep_waits = 0, lockstep_timeouts = 0, service_errors = 0, episode_restarts = 0, fault_events = 0;
   std::uint32_t resets_seen = 0, status_polls = 0, missed_seen = 0, cycles_since_poll = 5;
   int ticks_run = 0, overruns = 0, exit_code = kExitOk;
@@ -462,16 +466,9 @@ int run(Rig& rig, const dc::ModelView& wm_view) {
         std::fflush(stdout);
         last_fault = board.fault();
       }
-      if (!o.lockstep) {
-        deadline += stream_us;
-        const std::uint64_t now = clock.now_us();
-        if (now > deadline) {
-          ++overruns;
-          overran = true;
-          deadline = now;
-        } else {
-          lfw::sleep_until_us(deadline);
-        }
+      if (!o.lockstep && g_timer.wait() > 0) {  // past its deadline: the missed periods are skipped
+        ++overruns;
+        overran = true;
       }
     }
     g_tick_us[t] = static_cast<std::uint32_t>(clock.now_us() - t0);
@@ -509,6 +506,7 @@ int run(Rig& rig, const dc::ModelView& wm_view) {
   lfw::print_policy_counters(g_channel.counters(), g_channel.requests_served());
   print_supervisor_counters(supervisor);
   std::printf(" gated_actions=%u", lc.gated_actions);
+  if (!o.lockstep) lfw::print_jitter(g_timer, stdout);  // per motor-rate cycle
   g_sources.print_counters();
   print_arm_counters(board);
   if (rig.recorder != nullptr) {
@@ -548,11 +546,11 @@ int main(int argc, char** argv) {
     return pa > 0 ? kExitOk : kExitUsage;
   }
   if (o.realtime) {
-    sched_param sp{};
-    sp.sched_priority = 50;
-    const bool fifo = sched_setscheduler(0, SCHED_FIFO, &sp) == 0;
-    const bool locked = mlockall(MCL_CURRENT | MCL_FUTURE) == 0;
-    std::printf("realtime SCHED_FIFO=%s mlockall=%s\n", fifo ? "ok" : std::strerror(errno), locked ? "ok" : "failed");
+    // SCHED_FIFO, memory locked, the stack pre-faulted; each refusal named (docs/realtime.md).
+    lfw::RtOptions rt;
+    rt.fifo_priority = 50;
+    rt.lock_memory = true;
+    lfw::print_rt_status(rt, lfw::rt_setup(rt), stdout);
   }
   // ---- models and the policy source, before the bus: a bad file never powers the arm
   dc::ModelView wm_view;

@@ -43,6 +43,7 @@
 #include "dreamchunk/firmware/linux/cycle_options.hpp"
 #include "dreamchunk/firmware/linux/policy_sources.hpp"
 #include "dreamchunk/firmware/linux/policy_thread.hpp"
+#include "dreamchunk/firmware/linux/rt_runner.hpp"
 #include "dreamchunk/firmware/onboard_policy.hpp"
 #include "dreamchunk/firmware/policy_service.hpp"
 #include "dreamchunk/firmware/supervisor.hpp"
@@ -163,7 +164,7 @@ void usage(std::FILE* out) {
       "  --simulated-latency      with --lockstep: a batch is handed over max(d, ceil(round trip / period)) ticks\n"
       "                           after its request, the policy's wall-clock latency as simulated time (remote\n"
       "                           inference studies: scripts/bench_remote.sh)\n"
-      "  --realtime               SCHED_FIFO priority 50 and mlockall (needs the right)\n"
+      "  --realtime               SCHED_FIFO priority 50, mlockall, the stack pre-faulted (each refusal named)\n"
       "Other:\n"
       "  --measure CYCLES         bus read + write cycle figures instead of running\n"
       "  --quiet                  no per-tick lines\n"
@@ -264,6 +265,7 @@ class TimedBus final : public dc::hal::ServoBus {
 alignas(64) std::uint8_t g_wm_file[4 << 20];
 char g_calibration_text[16384];
 std::uint32_t g_cycle_us[kMaxTicks];
+dc::firmware::linux_fw::PeriodicTimer g_timer;  // the real-time pacing (static: its histograms are 160 KB)
 Channel g_channel;
 // The policy sources (--policy, --policy-server, --link, --stand-in), shared with dreamchunk-arm7.
 dc::firmware::linux_fw::PolicySources<Caps> g_sources;
@@ -492,7 +494,9 @@ int run(const Rig& rig, const dc::ModelView& wm_view) {
 
   float q_min[kJ], q_max[kJ];
   for (int j = 0; j < kJ; ++j) q_min[j] = q_max[j] = so101::So101Board::counts_to_rad(cal.joint[j], rig.start[j]);
-  std::uint64_t deadline = clock.now_us();
+  // Real time: absolute deadlines on CLOCK_MONOTONIC; an overrun skips the periods it
+  // took and counts them (firmware/linux/rt_runner.hpp). Lockstep: the emulator's clock.
+  if (!o.lockstep) g_timer.start(period_us * 1000u);
   int overruns = 0, exit_code = kExitOk, ticks_run = 0;
   bool overran = false;  // the last tick missed its deadline (the supervisor's tick_overrun)
   std::uint32_t lockstep_waits = 0, lockstep_timeouts = 0, hold_writes = 0, hold_locks = 0, resets_seen = 0;
@@ -568,14 +572,9 @@ int run(const Rig& rig, const dc::ModelView& wm_view) {
     }
     overran = false;
     if (o.lockstep) continue;
-    deadline += period_us;
-    const std::uint64_t now = clock.now_us();
-    if (now > deadline) {
+    if (g_timer.wait() > 0) {  // the tick ended past its deadline: the missed periods are skipped, never caught up
       ++overruns;
       overran = true;
-      deadline = now;  // do not try to catch up: the next tick is one period from now
-    } else {
-      sleep_until_us(deadline);
     }
   }
   worker.stop();
@@ -598,6 +597,7 @@ int run(const Rig& rig, const dc::ModelView& wm_view) {
   print_policy_counters(g_channel.counters(), g_channel.requests_served());
   print_supervisor_counters(supervisor);
   std::printf(" gated_actions=%u", lc.gated_actions);
+  if (!o.lockstep) dc::firmware::linux_fw::print_jitter(g_timer, stdout);
   if (loop.safety_on()) {
     const dc::SafetyCounters& sf = loop.safety().counters();
     std::printf(" safety_commands=%u safety_position_clamped=%u safety_velocity_limited=%u "
@@ -638,12 +638,12 @@ int main(int argc, char** argv) {
   }
   if (o.realtime) {
     // What a Linux board runs the tick with: a real-time priority above everything that
-    // is not a kernel thread, and no page faults on the hot path.
-    sched_param sp{};
-    sp.sched_priority = 50;
-    const bool fifo = sched_setscheduler(0, SCHED_FIFO, &sp) == 0;
-    const bool locked = mlockall(MCL_CURRENT | MCL_FUTURE) == 0;
-    std::printf("realtime SCHED_FIFO=%s mlockall=%s\n", fifo ? "ok" : std::strerror(errno), locked ? "ok" : "failed");
+    // is not a kernel thread, memory locked and the stack pre-faulted, so no page faults on
+    // the hot path; each refusal is named with what grants it (docs/realtime.md).
+    dc::firmware::linux_fw::RtOptions rt;
+    rt.fifo_priority = 50;
+    rt.lock_memory = true;
+    dc::firmware::linux_fw::print_rt_status(rt, dc::firmware::linux_fw::rt_setup(rt), stdout);
   }
   // ---- calibration
   std::FILE* f = std::fopen(o.calibration, "rb");

@@ -3,7 +3,8 @@
 // process's memory (issue 17 item 6, docs/realtime.md, "Soak").
 //
 // The tick is the firmware's: So101Board over the real FeetechBus, the ControlLoop with
-// the safety filter, the CycleActionSource and PolicyChannel of the Linux firmwares, the
+// the safety filter and the supervisor at the SO-101's thresholds (stepped with the same
+// evidence as dreamchunk-so101's), the CycleActionSource and PolicyChannel of the Linux firmwares, the
 // DREAM-Chunk execution cycle (N = 10, H = s = 30, d = 1) over a seeded JEPA world model
 // at the SO-101 latent. Its hardware is emulated in this process: the ServoEmulator
 // (rigid links) behind an in-memory UART on a simulated clock (wire time at 1 Mbaud,
@@ -50,6 +51,7 @@
 #include "dreamchunk/firmware/control_loop.hpp"
 #include "dreamchunk/firmware/onboard_policy.hpp"
 #include "dreamchunk/firmware/policy_service.hpp"
+#include "dreamchunk/firmware/supervisor.hpp"
 #include "dreamchunk/hal/feetech/feetech_bus.hpp"
 #include "dreamchunk/hal/feetech/protocol.hpp"
 #include "dreamchunk/hal/feetech/sts3215_registers.hpp"
@@ -429,6 +431,10 @@ int main(int argc, char** argv) {
   if (e == Error::kOk) e = source.restart(cc, &g_model);
   firmware::ControlLoop<so101::So101Board, so101::kMaxObservation, kJ> loop(board, source, kJ);
   if (e == Error::kOk) e = loop.enable_safety(board.safety_config(dt));
+  firmware::Supervisor supervisor;
+  if (e == Error::kOk) e = supervisor.configure(firmware::so101_supervisor_config(static_cast<float>(so101::kControlHz)));
+  firmware::PolicyLinkWatch link_watch(static_cast<std::uint32_t>(so101::kControlHz / 2));  // 0.5 s, as the firmware
+  loop.set_supervisor(&supervisor);
   if (e != Error::kOk) {
     std::printf("dreamchunk-soak: %s\n", error_name(e));
     return 2;
@@ -439,6 +445,7 @@ int main(int argc, char** argv) {
   std::uint64_t missed_ticks = 0, late_serves = 0, max_tick_bus_us = 0;
   long serve_at = -1;  // the tick after which the pending request is served
   std::uint32_t served_posts = 0;
+  bool overran = false;
 
   std::printf("soak ticks=%ld N=%d H=%d s=%d d=%d obs=%d latent=%d (seeded JEPA), 30 Hz simulated\n", ticks, candidates,
               cc.chunk_length, cc.execution_horizon, cc.inference_delay, board.observation_dim(), g_model.latent_dim());
@@ -460,7 +467,20 @@ int main(int argc, char** argv) {
       policy.link_lost = link_lost_at(static_cast<int>(t));
     }
     const std::uint64_t begun = clock.t;
-    loop.tick();
+    // The evidence as dreamchunk-so101 gathers it (the loop adds the bus read's status).
+    firmware::SupervisorInputs evidence;
+    evidence.started = true;
+    evidence.homed = true;
+    {
+      const firmware::PolicyCounters& pc = g_channel.counters();
+      std::uint32_t failed = 0;
+      for (int i = 1; i < firmware::kPolicyStatusCount; ++i) failed += pc.failed[i];
+      const std::uint32_t age = g_cycle.request_pending() ? g_cycle.telemetry().tick - g_cycle.request().tick : 0;
+      evidence.policy_link_ok = link_watch.update(age, pc.batches_submitted, failed);
+    }
+    evidence.batch_late = g_cycle.telemetry().late;
+    evidence.tick_overrun = overran;
+    loop.tick(evidence);
     if (!loop.commanded()) board.hold();  // no command: the servos get their goals again (real time)
     // The policy side, in this thread: a new request is answered one tick later (d = 1),
     // every 11th two d later (a late batch).
@@ -479,7 +499,8 @@ int main(int argc, char** argv) {
       Outside o;
       const std::uint64_t bus_us = clock.t - begun;
       if (bus_us > max_tick_bus_us) max_tick_bus_us = bus_us;
-      if (clock.t > tick_start + kPeriodUs) ++missed_ticks;
+      overran = clock.t > tick_start + kPeriodUs;
+      if (overran) ++missed_ticks;
       // Memory: a baseline once start-up and one whole fault schedule are behind (every
       // code path has run), then every tenth of the run.
       if (t + 1 == baseline_tick || (t + 1 > baseline_tick && (t + 1) % (ticks / 10) == 0)) {
@@ -520,6 +541,17 @@ int main(int argc, char** argv) {
               static_cast<unsigned long long>(wc.velocity_violations),
               static_cast<unsigned long long>(wc.acceleration_violations), wc.max_step_counts, max_step,
               wc.max_accel_counts, max_accel);
+  const firmware::SupervisorCounters& sc = supervisor.counters();
+  std::printf("supervisor: state=%s transitions=%u safe_holds=%u faults=%u recoveries=%u recovery_ticks_max=%u "
+              "ticks_run=%u ticks_safe_hold=%u ticks_fault=%u ticks_homing=%u gated_actions=%u",
+              firmware::supervisor_state_name(supervisor.state()), sc.transitions, sc.safe_holds, sc.faults,
+              sc.recoveries, sc.max_recovery_ticks, sc.state_ticks[static_cast<int>(firmware::SupervisorState::kRun)],
+              sc.state_ticks[static_cast<int>(firmware::SupervisorState::kSafeHold)],
+              sc.state_ticks[static_cast<int>(firmware::SupervisorState::kFault)],
+              sc.state_ticks[static_cast<int>(firmware::SupervisorState::kHoming)], lc.gated_actions);
+  for (int i = 1; i < firmware::kFaultCauseCount; ++i)
+    std::printf(" %s=%u", firmware::fault_cause_name(static_cast<firmware::FaultCause>(i)), sc.entries[i]);
+  std::printf("\n");
   std::printf("memory:");
   for (int i = 0; i < n_samples; ++i)
     std::printf(" tick %ld rss %ld KiB heap %ld B;", samples[i].tick, samples[i].rss_kib, samples[i].heap_in_use);
