@@ -51,6 +51,7 @@ add_subdirectory(servo_emu)
 add_subdirectory(can_emu)  # Damiao CAN arm emulator (dc_can_emu, dreamchunk can-emu)
 add_subdirectory(soak)  # dreamchunk-soak: 10^6 firmware ticks with faults, allocations counted
 add_subdirectory(policy_server)  # openpi WebSocket policy server (dc_openpi_server)
+add_subdirectory(faults)  # the fault-injection study (dc_faults, dreamchunk faults)
 
 if(DC_BUILD_BENCH)
   # Float vs int8 world model (the shipped LeWM, quantized in process).
@@ -66,6 +67,7 @@ target_link_libraries(dc_policy_server_command PUBLIC dc_sim dc_openpi_server dc
 add_executable(dreamchunk cli/main.cpp)
 target_link_libraries(dreamchunk PRIVATE dc_sim CLI11::CLI11 dc_servo_emu_command dc_policy_server_command)
 target_link_libraries(dreamchunk PRIVATE dc_can_emu_command)
+target_link_libraries(dreamchunk PRIVATE dc_faults_command)
 
 # Training tools on libtorch (Debian libtorch-dev): optional, the core never links it.
 # Torch_FOUND comes from the top level (found once, for these tools and their tests).

@@ -166,6 +166,14 @@ void CanEmulator::advance_to(std::uint64_t wall_us) {
   update_faults();
 }
 
+void CanEmulator::start_bus_off(double duration_s) {
+  if (bus_off_) return;
+  cfg_.faults.bus_off_at_s = time_s();
+  cfg_.faults.bus_off_duration_s = duration_s;
+  bus_off_done_ = false;
+  update_faults();
+}
+
 void CanEmulator::update_faults() {
   const double t = time_s();
   const CanEmuFaults& f = cfg_.faults;

@@ -140,6 +140,9 @@ class CanEmulator {
   // A bus event since the last call (the transport signals it), kNone if none.
   BusEvent take_bus_event();
   bool bus_off() const { return bus_off_; }
+  // Fault injection at run time (the fault study, sim_host/faults): a bus-off burst from now
+  // for duration_s, as --fault-bus-off schedules one (ignored while a burst is on).
+  void start_bus_off(double duration_s);
 
   // Receives every side-channel frame as it is built; the status reply as of now.
   void set_publisher(std::function<void(const std::uint8_t*, std::size_t)> publish) { publish_ = std::move(publish); }

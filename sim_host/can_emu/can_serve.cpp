@@ -20,18 +20,6 @@ std::uint64_t can_emu_monotonic_us() {
   return static_cast<std::uint64_t>(ts.tv_sec) * 1000000u + static_cast<std::uint64_t>(ts.tv_nsec) / 1000u;
 }
 
-namespace {
-
-bool stopping(const CanServeHooks& hooks) {
-  return (hooks.stop != nullptr && hooks.stop->load()) || (hooks.done && hooks.done());
-}
-
-void poll_extra(const CanServeHooks& hooks) {
-  if (hooks.extra_fd < 0 || !hooks.on_extra) return;
-  pollfd p{hooks.extra_fd, POLLIN, 0};
-  if (poll(&p, 1, 0) > 0 && (p.revents & POLLIN) != 0) hooks.on_extra();
-}
-
 can::CanFrame bus_event_frame(BusEvent e) {
   can::CanErrorEvent ev;
   if (e == BusEvent::kBusOffStart) {
@@ -47,6 +35,19 @@ can::CanFrame bus_event_frame(BusEvent e) {
   can::encode_error_frame(ev, &f);
   return f;
 }
+
+namespace {
+
+bool stopping(const CanServeHooks& hooks) {
+  return (hooks.stop != nullptr && hooks.stop->load()) || (hooks.done && hooks.done());
+}
+
+void poll_extra(const CanServeHooks& hooks) {
+  if (hooks.extra_fd < 0 || !hooks.on_extra) return;
+  pollfd p{hooks.extra_fd, POLLIN, 0};
+  if (poll(&p, 1, 0) > 0 && (p.revents & POLLIN) != 0) hooks.on_extra();
+}
+
 
 bool write_all(int fd, const char* data, std::size_t n) {
   std::size_t off = 0;

@@ -45,6 +45,9 @@ struct CanTransportCounters {
 };
 
 std::uint64_t can_emu_monotonic_us();
+// The error frame a frame transport sends for a bus event (bus-off: tx error counter 255;
+// the end: restarted, back to error active), as hal decodes it (decode_error_frame).
+hal::can::CanFrame bus_event_frame(BusEvent e);
 
 void serve_can_frames(CanEmulator& emu, hal::posix::SocketCanBus& bus, const CanServeHooks& hooks,
                       CanTransportCounters* counters);

@@ -32,6 +32,7 @@
 #include "policy_server/policy_server_command.hpp"
 #include "can_emu/can_emu_command.hpp"
 #include "can_emu/can_play_command.hpp"
+#include "faults/faults_command.hpp"
 #include "servo_emu/servo_emu_command.hpp"
 #include "tasks/task.hpp"
 #ifdef DC_HAVE_TORCH
@@ -550,6 +551,7 @@ int main(int argc, char** argv) {
   dc::sim::add_servo_emu_command(app);
   dc::sim::add_can_emu_command(app);
   dc::sim::add_can_play_command(app);
+  dc::sim::add_faults_command(app);
   dc::sim::add_policy_server_command(app);
 #ifdef DC_HAVE_TORCH
   dc::train::add_train_commands(app);

@@ -19,6 +19,7 @@
 #include "dreamchunk/quant/rssm_int8_model.hpp"
 #include "dreamchunk/rssm_model.hpp"
 #include "policy/flow_policy.hpp"
+#include "run/cycle_source.hpp"
 #include "run/progress.hpp"
 #include "train/export.hpp"
 
@@ -26,122 +27,9 @@ namespace dc {
 namespace sim {
 namespace {
 
-// Host capacities: every task (Panda 7 joints, obs <= 32) and the paper-size models.
-using EvalCaps = Capacity<32, 32, 8, 32, 768, 2048>;
-using Clock = std::chrono::steady_clock;
-
-double us_since(Clock::time_point t0) { return std::chrono::duration<double, std::micro>(Clock::now() - t0).count(); }
-
-struct Totals {
-  std::vector<EvalEpisode> episodes;
-  SafetyCounters safety;
-  void add_safety(const SafetyCounters& c) {
-    safety.commands += c.commands;
-    safety.non_finite_actions += c.non_finite_actions;
-    safety.position_clamped += c.position_clamped;
-    safety.velocity_limited += c.velocity_limited;
-    safety.acceleration_limited += c.acceleration_limited;
-    safety.not_reached += c.not_reached;
-    safety.braking_ticks += c.braking_ticks;
-  }
-  int successes = 0, steps = 0;
-  std::map<std::string, int> failures;
-  std::map<std::string, int> failure_details;  // "failure: detail", when the task gives one
-  double coverage_sum = 0.0;
-  long coverage_ticks = 0, switches = 0, late = 0, holds = 0, ticks = 0, predictor_steps = 0, cycles = 0, rejected = 0;
-  double encode_us = 0.0, end_us = 0.0, policy_ms = 0.0;
-  void add(const Totals& o) {
-    episodes.insert(episodes.end(), o.episodes.begin(), o.episodes.end());
-    add_safety(o.safety);
-    successes += o.successes;
-    steps += o.steps;
-    for (const auto& f : o.failures) failures[f.first] += f.second;
-    for (const auto& f : o.failure_details) failure_details[f.first] += f.second;
-    coverage_sum += o.coverage_sum;
-    coverage_ticks += o.coverage_ticks;
-    switches += o.switches;
-    late += o.late;
-    holds += o.holds;
-    ticks += o.ticks;
-    predictor_steps += o.predictor_steps;
-    cycles += o.cycles;
-    rejected += o.rejected;
-    encode_us += o.encode_us;
-    end_us += o.end_us;
-    policy_ms += o.policy_ms;
-  }
-};
-
-// The firmware's action source on a robot running DREAM-Chunk: the execution cycle, fed
-// by the policy with a delay of d ticks.
-template <class Model>
-class CycleSource : public firmware::ActionSource {
- public:
-  using Cycle = ExecutionCycle<EvalCaps, Model>;
-  CycleSource(Model* model, policy::FlowPolicy* pol) : model_(model), policy_(pol), cycle_(std::make_unique<Cycle>()) {}
-
-  Error start(const CycleConfig& c, std::uint64_t policy_seed) {
-    config_ = c;
-    rng_.reseed(policy_seed);
-    pending_ = false;
-    tick_ = 0;
-    chunks_.assign(static_cast<std::size_t>(c.candidates * c.chunk_length * model_->action_dim()), 0.0f);
-    return cycle_->configure(c, model_);
-  }
-
-  bool act(const float* obs, int, float* action, int action_dim) override {
-    Clock::time_point t0 = Clock::now();
-    cycle_->begin_tick(obs);
-    totals_.encode_us += us_since(t0);
-    if (cycle_->request_pending() && !pending_) {
-      const Clock::time_point p0 = Clock::now();
-      policy_->sample(cycle_->request().obs, config_.candidates, rng_, chunks_.data());
-      totals_.policy_ms += us_since(p0) / 1000.0;
-      ++totals_.cycles;
-      pending_ = true;
-      due_ = tick_ + static_cast<std::uint32_t>(config_.inference_delay);
-      pending_cycle_ = cycle_->request().cycle;
-    }
-    if (pending_ && tick_ >= due_) {
-      // A refused batch (non-finite chunks, ...) is counted by the cycle, which holds.
-      cycle_->submit(pending_cycle_, chunks_.data(), static_cast<int>(chunks_.size()));
-      pending_ = false;
-    }
-    t0 = Clock::now();
-    const TickTelemetry& t = cycle_->end_tick();
-    totals_.end_us += us_since(t0);
-    totals_.predictor_steps += t.predictor_steps;
-    ++totals_.ticks;
-    ++tick_;
-    const float* a = cycle_->action();
-    if (a == nullptr) return false;
-    for (int i = 0; i < action_dim; ++i) action[i] = a[i];
-    return true;
-  }
-
-  // Folds this episode's cycle counters into the totals.
-  void finish_episode() {
-    const CycleCounters& c = cycle_->counters();
-    totals_.coverage_sum += c.coverage_sum;
-    totals_.coverage_ticks += c.coverage_ticks;
-    totals_.switches += c.switches;
-    totals_.late += c.late_ticks;
-    totals_.holds += c.hold_ticks;
-    totals_.rejected += c.rejected_batches;
-  }
-
-  Totals totals_;
-
- private:
-  Model* model_;
-  policy::FlowPolicy* policy_;
-  std::unique_ptr<Cycle> cycle_;
-  CycleConfig config_;
-  Pcg32 rng_;
-  std::vector<float> chunks_;
-  bool pending_ = false;
-  std::uint32_t due_ = 0, pending_cycle_ = 0, tick_ = 0;
-};
+using Clock = cycle_source_detail::Clock;
+using cycle_source_detail::us_since;
+using Totals = CycleTotals;
 
 template <class Model>
 bool run_all(const std::string& task_name, const EvalConfig& cfg, const ModelView& wm_view, const ModelView& pol_view,

@@ -160,6 +160,11 @@ void ServoEmulator::power_cycle() {
 
 bool ServoEmulator::answers(const Servo& s) const { return !s.vanished; }
 
+void ServoEmulator::set_vanished(int id, bool vanished) {
+  for (Servo& s : servos_)
+    if (!s.duplicate && s.regs[fe::reg::kId] == id) s.vanished = vanished;
+}
+
 std::vector<ServoEmulator::Servo*> ServoEmulator::servos_with_id(std::uint8_t id) {
   std::vector<Servo*> v;
   for (Servo& s : servos_)

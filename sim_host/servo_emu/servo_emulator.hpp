@@ -104,6 +104,9 @@ class ServoEmulator {
 
   // Power off and on: RAM to defaults, EEPROM from its saved copy, latched faults cleared.
   void power_cycle();
+  // Fault injection at run time (the fault study, sim_host/faults): servo `id` stops
+  // answering (true) or answers again (false); its registers are kept.
+  void set_vanished(int id, bool vanished);
 
   const EmuCounters& counters() const { return counters_; }
   std::vector<EmuServoStats> servo_stats() const;

@@ -8,6 +8,7 @@ add_subdirectory(sim)
 add_subdirectory(tasks)
 add_subdirectory(policy)
 add_subdirectory(quant)
+add_subdirectory(faults)
 # Training tools: only where `dreamchunk train` is built (Torch_FOUND from the top level).
 if(DC_WITH_TORCH AND Torch_FOUND)
   add_subdirectory(train)

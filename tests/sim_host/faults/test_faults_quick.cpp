@@ -1,0 +1,59 @@
+// The quick fault study (`dreamchunk faults --quick`, docs/faults.md): every (task, scenario)
+// cell, 3 episodes at seed 1, the firmware's tick path with the safety filter and the
+// supervisor. Asserted: 0 limit violations and 0 missed ticks in simulated time in every cell
+// except the known findings below, each written up in docs/faults.md ("Findings"). A known
+// finding may show in some of its cells and not others (it depends on the arm's pose when it
+// happens); when none of them shows any more, the finding is fixed: this test then fails and
+// says so, and the entry goes.
+#include <doctest/doctest.h>
+
+#include <set>
+#include <string>
+#include <utility>
+
+#include "faults/fault_study.hpp"
+
+using namespace dc::sim;
+
+namespace {
+
+// Finding 1: a resume after a supervisor hold or fault restarts the safety filter from the
+// measured joints, while the servos hold the last goal: a gripper closed on an object
+// (measured 0.04 rad, held goal -0.15 rad) gets a goal step on resume.
+// Finding 2: 200 ms bus-off bursts outlast the motors' 100 ms communication timeout.
+bool known_finding(const std::string& task, const std::string& scenario) {
+  static const std::set<std::string> resume = {"servo_vanish_1s", "link_loss_1s", "late_batches_2x", "nan_chunks"};
+  if (task.rfind("so101_", 0) == 0 && resume.count(scenario) > 0) return true;
+  return task == "panda_insert_perturbed" && scenario == "can_bus_off_200ms";
+}
+
+}  // namespace
+
+TEST_CASE("quick fault study: no limit violation and no missed tick outside the known findings") {
+  FaultStudyConfig c;
+  c.episodes = 3;
+  c.seed = 1;
+  c.jobs = 2;
+  c.progress = false;
+  c.models_dir = DC_SHIPPED_MODELS_DIR;
+  FaultStudyResult r;
+  std::string error;
+  REQUIRE_MESSAGE(run_fault_study(c, &r, &error), error);
+  CHECK(r.cells.size() == 34);  // 3 SO-101 tasks x 9 scenarios + the Panda x 7
+  std::uint64_t known = 0;
+  for (const FaultCell& cell : r.cells) {
+    INFO(cell.task << " / " << cell.scenario);
+    CHECK(cell.episodes == 3);
+    CHECK(cell.limits.samples > 0);
+    if (known_finding(cell.task, cell.scenario)) {
+      known += cell.limits.total() + cell.missed_ticks;
+      if (cell.limits.total() + cell.missed_ticks > 0)
+        MESSAGE("known finding: " << cell.task << " / " << cell.scenario << ": " << cell.limits.total()
+                                  << " violations, " << cell.missed_ticks << " missed ticks");
+      continue;
+    }
+    CHECK(cell.limits.total() == 0);
+    CHECK(cell.missed_ticks == 0);
+  }
+  CHECK_MESSAGE(known > 0, "the known findings no longer show: remove them from known_finding() and docs/faults.md");
+}
