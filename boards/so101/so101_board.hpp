@@ -76,6 +76,16 @@ class So101Board {
     return s;
   }
 
+  // The goals the servos hold (register 42, read back), in rad: where each one drives now,
+  // also a servo that missed writes while it did not answer. On error q is untouched.
+  hal::Status read_goals(float* q) {
+    std::uint16_t counts[kServos];
+    const hal::Status s = bus_.read_goal_positions(cal_.ids, kServos, counts);
+    if (s != hal::Status::kOk) return s;
+    for (int i = 0; i < kServos; ++i) q[i] = counts_to_rad(cal_.joint[i], counts[i]);
+    return s;
+  }
+
   // Absolute joint targets (rad) -> goal counts within the calibrated range. A
   // non-finite target is replaced by the last command of that joint.
   hal::Status command(const float* q_target) {

@@ -252,6 +252,9 @@ class TimedBus final : public dc::hal::ServoBus {
     for (int i = 0; i < n; ++i) last_goal[i] = counts[i];
     return s;
   }
+  Status read_goal_positions(const std::uint8_t* ids, int n, std::uint16_t* counts) override {
+    return bus_.read_goal_positions(ids, n, counts);
+  }
   std::uint32_t read_us = 0, write_us = 0;
   Status last_read = Status::kOk;
   std::uint16_t last_goal[kJ] = {};
@@ -435,6 +438,8 @@ int run(const Rig& rig, const dc::ModelView& wm_view) {
     const so101::Calibration* cal;
     using Gate = decltype(gate);
     Gate* episodes;
+    so101::So101Board* arm;
+    decltype(loop)* control;
     bool ran = false, torque_off = false;
     void supervisor_changed(const fw::Supervisor& s) override {
       for (int i = 0; i < s.transitions(); ++i) {
@@ -447,6 +452,12 @@ int run(const Rig& rig, const dc::ModelView& wm_view) {
         }
         if (t.to == fw::SupervisorState::kHoming && torque_off) {
           torque_off = bus->torque_enable(cal->ids, kJ, true) != Status::kOk;
+        }
+        if (t.to == fw::SupervisorState::kHoming && t.from == fw::SupervisorState::kFault) {
+          // Back from a fault: the filter restarts at the goals the servos hold, read back,
+          // so that a servo that missed writes while it did not answer gets no goal step.
+          float held[kJ];
+          if (arm->read_goals(held) == Status::kOk) control->resume_at(held);
         }
         if (t.to == fw::SupervisorState::kRun) {
           if (ran) {
@@ -467,6 +478,8 @@ int run(const Rig& rig, const dc::ModelView& wm_view) {
   listener.bus = &bus;
   listener.cal = &cal;
   listener.episodes = &gate;
+  listener.arm = &board;
+  listener.control = &loop;
   loop.set_supervisor(&supervisor, &listener);
   fw::PolicyLinkWatch link_watch(static_cast<std::uint32_t>(0.5 * o.rate_hz + 0.5));
   const std::uint32_t fault_exit_ticks = static_cast<std::uint32_t>(o.fault_exit_s * o.rate_hz + 0.5);
@@ -478,6 +491,9 @@ int run(const Rig& rig, const dc::ModelView& wm_view) {
       return kExitUsage;
     }
     gate.set_listener(&loop);
+    // The servos hold their last goal through a hold or a fault: the filter continues from
+    // it when the task resumes (not from the measurement: no goal step, docs/faults.md).
+    loop.set_resume_from_command(true);
   }
   std::printf("runtime wm=%s obs=%d latent=%d policy=%s N=%d H=%d s=%d d=%d method=%s pacing=%s\n",
               o.wm ? o.wm : "stand-in", model.obs_dim(), model.latent_dim(), rig.link->name(), cc.candidates,

@@ -64,7 +64,7 @@ class RigGate final : public firmware::ActionSource {
       restart();
       ++resumes_;
       stale_ = false;
-      if (listener_ != nullptr) listener_->scene_reset();
+      if (listener_ != nullptr) listener_->resumed();  // the arm is where the hold left it
     }
     return source_.act(obs, obs_dim, action, action_dim);
   }
@@ -176,6 +176,7 @@ class RigSupervisorListener final : public firmware::SupervisorListener {
   RigSupervisorListener(Gate& gate, std::map<std::string, std::uint64_t>* transitions)
       : gate_(gate), transitions_(transitions) {}
   std::function<void(bool on)> torque;  // null: the board holds by itself (arm7)
+  std::function<void()> resume;         // back from a fault: restart the filter at the held goals (SO-101)
   void supervisor_changed(const firmware::Supervisor& s) override {
     for (int i = 0; i < s.transitions(); ++i) {
       const firmware::SupervisorTransition& t = s.transition(i);
@@ -185,6 +186,7 @@ class RigSupervisorListener final : public firmware::SupervisorListener {
         torque(true);
         torque_off_ = false;
       }
+      if (t.to == firmware::SupervisorState::kHoming && t.from == firmware::SupervisorState::kFault && resume) resume();
       if (t.to == firmware::SupervisorState::kRun) {
         if (ran_) {
           gate_.set_paused(true);  // a pause of no ticks: the cycle restarts at its next act
@@ -235,6 +237,9 @@ class StatusBus final : public hal::ServoBus {
   }
   hal::Status write_goal_positions(const std::uint8_t* ids, int n, const std::uint16_t* counts) override {
     return bus_.write_goal_positions(ids, n, counts);
+  }
+  hal::Status read_goal_positions(const std::uint8_t* ids, int n, std::uint16_t* counts) override {
+    return bus_.read_goal_positions(ids, n, counts);
   }
   hal::Status last_read = hal::Status::kOk;
 
@@ -335,10 +340,16 @@ bool run_so101_cell(const std::string& task, const FaultScenario& sc, const Faul
     return false;
   }
   gate.set_listener(&loop);
+  loop.set_resume_from_command(true);  // the servos hold their goal through a hold (as dreamchunk-so101)
   firmware::Supervisor supervisor;
   supervisor.configure(firmware::so101_supervisor_config(static_cast<float>(hz)));
   RigSupervisorListener<RigGate<Model>> sup_listener(gate, &out->transitions);
   sup_listener.torque = [&](bool on) { bus.torque_enable(cal.ids, so101::kServos, on); };
+  // As dreamchunk-so101: back from a fault, the filter restarts at the goals the servos hold.
+  sup_listener.resume = [&]() {
+    float held[so101::kServos];
+    if (board.read_goals(held) == hal::Status::kOk) loop.resume_at(held);
+  };
   loop.set_supervisor(&supervisor, &sup_listener);
   firmware::PolicyLinkWatch link_watch(static_cast<std::uint32_t>(0.5 * hz + 0.5));
   const std::uint32_t fault_exit_ticks = static_cast<std::uint32_t>(1.0 * hz + 0.5);  // --fault-exit-s 1

@@ -434,7 +434,25 @@ int main(int argc, char** argv) {
   firmware::Supervisor supervisor;
   if (e == Error::kOk) e = supervisor.configure(firmware::so101_supervisor_config(static_cast<float>(so101::kControlHz)));
   firmware::PolicyLinkWatch link_watch(static_cast<std::uint32_t>(so101::kControlHz / 2));  // 0.5 s, as the firmware
-  loop.set_supervisor(&supervisor);
+  // As dreamchunk-so101: the filter continues from the held goal after a hold, and back from
+  // a fault restarts at the goals the servos hold, read back.
+  struct ResumeListener final : firmware::SupervisorListener {
+    so101::So101Board* arm = nullptr;
+    firmware::ControlLoop<so101::So101Board, so101::kMaxObservation, kJ>* control = nullptr;
+    void supervisor_changed(const firmware::Supervisor& s) override {
+      for (int i = 0; i < s.transitions(); ++i) {
+        const firmware::SupervisorTransition& t = s.transition(i);
+        float held[kJ];
+        if (t.to == firmware::SupervisorState::kHoming && t.from == firmware::SupervisorState::kFault &&
+            arm->read_goals(held) == hal::Status::kOk)
+          control->resume_at(held);
+      }
+    }
+  } resume_listener;
+  resume_listener.arm = &board;
+  resume_listener.control = &loop;
+  loop.set_supervisor(&supervisor, &resume_listener);
+  loop.set_resume_from_command(true);
   if (e != Error::kOk) {
     std::printf("dreamchunk-soak: %s\n", error_name(e));
     return 2;

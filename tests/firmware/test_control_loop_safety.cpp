@@ -5,6 +5,7 @@
 #include <doctest/doctest.h>
 
 #include <cmath>
+#include <initializer_list>
 #include <limits>
 
 #include "dreamchunk/firmware/control_loop.hpp"
@@ -125,4 +126,53 @@ TEST_CASE("control loop + safety filter: limited commands, braking holds, scene 
   src.a[0] = 0.95f;
   loop.tick();
   CHECK(board.last[0] == 0.95f);
+}
+
+// After a hold the servos still drive to the last goal, and the measurement may be far from
+// it (a gripper squeezing an object): a resume from the measurement would step the goal by
+// the difference. set_resume_from_command(true) continues from the held goal; resume_at(q)
+// restarts at goals read back from the actuators (docs/faults.md, finding 1).
+TEST_CASE("control loop: a resume continues from the held goal, or restarts at goals read back") {
+  for (const bool from_command : {false, true}) {
+    CAPTURE(from_command);
+    FakeBoard board;
+    board.q[0] = 0.0f;
+    board.q[1] = 0.0f;
+    Source src;
+    Loop loop(board, src, kJ);
+    REQUIRE(loop.enable_safety(limits()) == dc::Error::kOk);
+    loop.set_resume_from_command(from_command);
+    // Close towards -0.3 and hold there: the measured joint stays at 0 (blocked).
+    src.a[0] = -0.3f;
+    src.a[1] = 0.0f;
+    for (int t = 0; t < 30; ++t) loop.tick();
+    REQUIRE(board.last[0] == doctest::Approx(-0.3f));
+    src.give = false;  // a hold: brake (already at rest), then no command
+    for (int t = 0; t < 5; ++t) loop.tick();
+    CHECK_FALSE(loop.commanded());
+    // Resume with the action where the goal already is.
+    loop.resumed();
+    src.give = true;
+    loop.tick();
+    if (from_command) {
+      CHECK(board.last[0] == doctest::Approx(-0.3f));  // no step: the goal continues where it was held
+    } else {
+      CHECK(board.last[0] > -0.3f + 0.05f);  // restarted at the measurement (0): a step of at least 0.25 rad
+    }
+  }
+  // resume_at: the goals the actuators hold, read back, become the filter's start.
+  FakeBoard board;
+  Source src;
+  Loop loop(board, src, kJ);
+  const float held[kJ] = {0.2f, -0.4f};
+  CHECK(loop.resume_at(held) == dc::Error::kNotConfigured);  // needs the filter
+  REQUIRE(loop.enable_safety(limits()) == dc::Error::kOk);
+  const float bad[kJ] = {std::numeric_limits<float>::quiet_NaN(), 0.0f};
+  CHECK(loop.resume_at(bad) != dc::Error::kOk);
+  REQUIRE(loop.resume_at(held) == dc::Error::kOk);
+  src.a[0] = 0.2f;
+  src.a[1] = -0.4f;
+  loop.tick();
+  CHECK(board.last[0] == doctest::Approx(0.2f));
+  CHECK(board.last[1] == doctest::Approx(-0.4f));
 }

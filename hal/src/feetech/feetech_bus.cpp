@@ -271,6 +271,18 @@ Status FeetechBus::configure(std::uint8_t id, const ServoSettings& c) {
   return s;
 }
 
+Status FeetechBus::read_goal_positions(const std::uint8_t* ids, int n, std::uint16_t* counts) {
+  if (n < 1 || n > kMaxServos) return Status::kBadArgument;
+  std::uint8_t raw[kMaxServos * 2];
+  const Status s = sync_read(reg::kGoalPosition, 2, ids, n, raw);
+  if (s != Status::kOk && s != Status::kDeviceFault) return s;
+  for (int i = 0; i < n; ++i) {
+    const std::uint16_t v = get_u16(raw + 2 * i);
+    counts[i] = static_cast<std::uint16_t>(v > 4095 ? 4095 : v);
+  }
+  return s;
+}
+
 Status FeetechBus::read_positions(const std::uint8_t* ids, int n, std::uint16_t* counts) {
   if (n < 1 || n > kMaxServos) return Status::kBadArgument;
   std::uint8_t raw[kMaxServos * 2];

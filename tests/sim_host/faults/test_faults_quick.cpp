@@ -17,13 +17,13 @@ using namespace dc::sim;
 
 namespace {
 
-// Finding 1: a resume after a supervisor hold or fault restarts the safety filter from the
-// measured joints, while the servos hold the last goal: a gripper closed on an object
-// (measured 0.04 rad, held goal -0.15 rad) gets a goal step on resume.
+// Finding 1 (fixed): a resume after a supervisor hold or fault restarted the safety filter
+// from the measured joints while the servos held the last goal (a gripper closed on an
+// object got a goal step); the SO-101 now continues from the held goal, and back from a
+// fault from the goals read back (ControlLoop::set_resume_from_command, resume_at). Its
+// cells are checked like every other.
 // Finding 2: 200 ms bus-off bursts outlast the motors' 100 ms communication timeout.
 bool known_finding(const std::string& task, const std::string& scenario) {
-  static const std::set<std::string> resume = {"servo_vanish_1s", "link_loss_1s", "late_batches_2x", "nan_chunks"};
-  if (task.rfind("so101_", 0) == 0 && resume.count(scenario) > 0) return true;
   return task == "panda_insert_perturbed" && scenario == "can_bus_off_200ms";
 }
 

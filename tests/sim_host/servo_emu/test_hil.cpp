@@ -612,3 +612,31 @@ TEST_CASE("the side channel frame carries exactly the task's features") {
   CHECK(f.type == sw::Type::kFrame);
   CHECK(rig.sensor->frames == static_cast<int>(rig.plant->counters().frames));
 }
+
+// The goals the servos hold, read back over the bus (register 42): what the firmware's
+// supervisor restarts the safety filter at after a fault (docs/faults.md, finding 1). A
+// servo that does not answer fails the read, and nothing is written.
+TEST_CASE("the board reads back the goals the servos hold; a silent servo fails the read") {
+  TaskPlantConfig c;
+  c.task = kTask;
+  c.episodes = 1;
+  Rig rig(c);
+  rig.bring_up();
+  float obs[so101::kMaxObservation];
+  for (int t = 0; t < 3; ++t) rig.tick(obs, [&](const float* o, float* a) { return wave(t, o, a); });
+  std::uint16_t written[6], held[6];
+  for (int i = 0; i < 6; ++i) {
+    const std::uint8_t* r = rig.emu->registers(i);
+    written[i] = static_cast<std::uint16_t>(r[fe::reg::kGoalPosition] | (r[fe::reg::kGoalPosition + 1] << 8));
+  }
+  REQUIRE(rig.bus->read_goal_positions(kIds, 6, held) == hal::Status::kOk);
+  for (int i = 0; i < 6; ++i) CHECK(held[i] == written[i]);
+  float q[6] = {};
+  REQUIRE(rig.board->read_goals(q) == hal::Status::kOk);
+  const so101::Calibration& cal = rig.board->calibration();
+  for (int i = 0; i < 6; ++i) CHECK(q[i] == so101::So101Board::counts_to_rad(cal.joint[i], written[i]));
+  rig.emu->set_vanished(2, true);
+  float untouched[6] = {9, 9, 9, 9, 9, 9};
+  CHECK(rig.board->read_goals(untouched) != hal::Status::kOk);
+  for (float v : untouched) CHECK(v == 9.0f);
+}

@@ -37,11 +37,14 @@ struct LoopCounters {
   std::uint32_t source_skipped = 0;      // ticks the source did not run (startup, homing, fault)
 };
 
-// Who is told when the scene was reset (a new episode, the operator moved the arm, a
-// fault's hold ended): the control loop's safety filter restarts from the observation.
+// Who is told when the scene was reset (a new episode, the operator moved the arm): the
+// control loop's safety filter restarts from the observation. resumed(): the task goes on
+// after a hold, the arm where the hold left it (by default the same as a scene reset; the
+// control loop may continue from its last command instead, set_resume_from_command).
 class SceneResetListener {
  public:
   virtual void scene_reset() = 0;
+  virtual void resumed() { scene_reset(); }
 
  protected:
   ~SceneResetListener() = default;
@@ -97,6 +100,26 @@ class ControlLoop final : public SceneResetListener {
   }
   void disable_safety() { safety_on_ = false; }
   void scene_reset() override { need_reset_ = true; }
+  // After a hold or a fault (resumed(), and the supervisor's way back through homing): on a
+  // board whose actuators keep holding the last goal through it (the SO-101's servos), the
+  // filter continues from that goal, at rest after its braking, so the command sequence
+  // stays within the limits; restarting from the measurement would step the goal by the
+  // distance between the two (a gripper squeezing an object: 0.15 rad in one tick,
+  // docs/faults.md). Off (the default), it restarts from the measured joints: boards that
+  // restart their own stream from the measured pose (the CAN arm).
+  void set_resume_from_command(bool on) { resume_from_command_ = on; }
+  // Restarts the filter at rest at q: the goals the actuators hold, read back (a servo that
+  // missed writes while it did not answer still drives to its old goal). For a supervisor
+  // listener at the transition to homing. kNotConfigured without the safety filter.
+  Error resume_at(const float* q) {
+    if (!safety_on_) return Error::kNotConfigured;
+    const Error e = safety_.reset(q);
+    if (e == Error::kOk) need_reset_ = false;
+    return e;
+  }
+  void resumed() override {
+    if (!resume_from_command_) need_reset_ = true;
+  }
 
   // The supervisor this loop steps in tick(evidence) (null: none); the listener is told of
   // every change. The supervisor must be configure()d by the caller.
@@ -187,7 +210,9 @@ class ControlLoop final : public SceneResetListener {
     const SupervisorState before = supervisor_->state();
     const SupervisorState state = supervisor_->step(in);
     if (state == SupervisorState::kHoming && before != SupervisorState::kHoming) {
-      need_reset_ = true;  // the filter starts again where the arm is measured
+      // The filter starts again where the arm is measured, or continues from the goal the
+      // board held (set_resume_from_command).
+      if (!resume_from_command_) need_reset_ = true;
       home_reached_ = false;
     }
     if (listener_ != nullptr && supervisor_->transitions() > 0) listener_->supervisor_changed(*supervisor_);
@@ -276,6 +301,7 @@ class ControlLoop final : public SceneResetListener {
   bool commanded_ = false;
   bool safety_on_ = false;
   bool need_reset_ = true;
+  bool resume_from_command_ = false;
   Supervisor* supervisor_ = nullptr;
   SupervisorListener* listener_ = nullptr;
   bool last_have_action_ = true;

@@ -16,6 +16,15 @@ class ServoBus {
   virtual Status read_positions(const std::uint8_t* ids, int n, std::uint16_t* counts) = 0;
   // Goal position (register 42) of n servos in one transaction (a sync write on STS).
   virtual Status write_goal_positions(const std::uint8_t* ids, int n, const std::uint16_t* counts) = 0;
+  // The goal position (register 42) each servo holds, read back: where a servo that missed
+  // writes (no reply to a sync write: a lost one goes unseen) still drives. kNotReady on a
+  // bus that cannot read it.
+  virtual Status read_goal_positions(const std::uint8_t* ids, int n, std::uint16_t* counts) {
+    (void)ids;
+    (void)n;
+    (void)counts;
+    return Status::kNotReady;
+  }
 
  protected:
   ~ServoBus() = default;

@@ -117,7 +117,7 @@ class EpisodeGate final : public ActionSource {
       restart();
       ++resumes_;
       stale_ = false;
-      if (listener_ != nullptr) listener_->scene_reset();  // the arm is where the hold left it
+      if (listener_ != nullptr) listener_->resumed();  // the arm is where the hold left it
     }
     return source_.act(obs, obs_dim, action, action_dim);
   }

@@ -112,6 +112,7 @@ class FeetechBus final : public ServoBus {
   // ---- ServoBus ----
   Status read_positions(const std::uint8_t* ids, int n, std::uint16_t* counts) override;
   Status write_goal_positions(const std::uint8_t* ids, int n, const std::uint16_t* counts) override;
+  Status read_goal_positions(const std::uint8_t* ids, int n, std::uint16_t* counts) override;  // sync read of 42
   // Sync write of acceleration (41), goal position (42), goal time (44 = 0), goal speed (46).
   Status write_goals(const std::uint8_t* ids, int n, const std::uint16_t* counts, const std::uint16_t* speeds,
                      std::uint8_t acceleration);
