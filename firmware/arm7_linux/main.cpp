@@ -479,7 +479,7 @@ int run(Rig& rig, const dc::ModelView& wm_view) {
                   cycle.telemetry().chosen, static_cast<double>(cycle.telemetry().nearest_distance),
                   static_cast<double>(loop.observation()[0]), static_cast<double>(loop.observation()[arm7::kJoints]),
                   gate.episode());
-    if (fault_exit_ticks > 0 && supervisor.fault_ticks() >= fault_exit_ticks) {
+    if (supervisor.fault_persists(fault_exit_ticks)) {
       const bool device = supervisor.cause() == fw::FaultCause::kDeviceError;
       std::printf("%s after %u ticks in fault: cause=%s board=%s\n", device ? "device_fault" : "bus_lost",
                   supervisor.fault_ticks(), fw::fault_cause_name(supervisor.cause()), board.fault_name());

@@ -576,7 +576,7 @@ int run(const Rig& rig, const dc::ModelView& wm_view) {
                   t, timed.read_us + timed.write_us, timed.read_us, timed.write_us, dc::hal::status_name(s),
                   cycle.telemetry().chosen, static_cast<double>(cycle.telemetry().nearest_distance), c.retries,
                   c.timeouts, c.bad_checksums, static_cast<double>(q[0]), timed.last_goal[0]);
-    if (fault_exit_ticks > 0 && supervisor.fault_ticks() >= fault_exit_ticks) {
+    if (supervisor.fault_persists(fault_exit_ticks)) {
       // In the fault for --fault-exit-s: a servo error bit (latched: an overload holds until
       // the servo's torque is re-enabled) or a bus that stopped answering.
       const bool device = supervisor.cause() == fw::FaultCause::kDeviceError;

@@ -354,6 +354,7 @@ bool run_so101_cell(const std::string& task, const FaultScenario& sc, const Faul
   firmware::PolicyLinkWatch link_watch(static_cast<std::uint32_t>(0.5 * hz + 0.5));
   const std::uint32_t fault_exit_ticks = static_cast<std::uint32_t>(1.0 * hz + 0.5);  // --fault-exit-s 1
   std::uint64_t fault_exits = 0;
+  bool exit_due = false;
   bool overran = false;
 
   // Bring-up as dreamchunk-so101: configure, read, goals at the present positions, torque on.
@@ -401,7 +402,10 @@ bool run_so101_cell(const std::string& task, const FaultScenario& sc, const Faul
     evidence.batch_late = source.cycle().telemetry().late;
     evidence.tick_overrun = overran;
     hal::Status s = loop.tick(evidence);
-    if (fault_exit_ticks > 0 && supervisor.fault_ticks() == fault_exit_ticks) ++fault_exits;
+    // Where the firmware would exit (--fault-exit-s): the first tick the rule holds.
+    const bool persists = supervisor.fault_persists(fault_exit_ticks);
+    if (persists && !exit_due) ++fault_exits;
+    exit_due = persists;
     if (gate.resets() != resets_seen) {
       resets_seen = gate.resets();
       board.forget_command();
@@ -554,6 +558,7 @@ bool run_panda_cell(const std::string& task, const FaultScenario& sc, const Faul
   firmware::PolicyLinkWatch link_watch(static_cast<std::uint32_t>(0.5 * hz + 0.5));
   const std::uint32_t fault_exit_ticks = static_cast<std::uint32_t>(10.0 * hz + 0.5);  // --fault-exit-s 10
   std::uint64_t fault_exits = 0;
+  bool exit_due = false;
   bool overran = false;
   std::uint32_t faults_seen[arm7::kBoardFaultCount] = {};
   board->start();
@@ -626,7 +631,10 @@ bool run_panda_cell(const std::string& task, const FaultScenario& sc, const Faul
     evidence.batch_late = source.cycle().telemetry().late;
     evidence.tick_overrun = overran;
     const hal::Status s = loop.tick(evidence);
-    if (fault_exit_ticks > 0 && supervisor.fault_ticks() == fault_exit_ticks) ++fault_exits;
+    // Where the firmware would exit (--fault-exit-s): the first tick the rule holds.
+    const bool persists = supervisor.fault_persists(fault_exit_ticks);
+    if (persists && !exit_due) ++fault_exits;
+    exit_due = persists;
     if (!loop.commanded()) board->hold();
     const bool restart_tick = gate.resets() != resets_seen;
     if (gate.resets() != resets_seen) {

@@ -313,6 +313,42 @@ TEST_CASE("supervisor: a latched device error clears only after the operator's a
   CHECK(s.latched());
 }
 
+// --fault-exit-s: the firmware exits when the fault persists for its time with the cause
+// still present; a cause that clears counts down to the resume instead (a servo back after a
+// 1 s silence, docs/faults.md finding 5); a latched error persists.
+TEST_CASE("supervisor: fault_persists counts only ticks of a fault whose cause is present") {
+  SupervisorConfig c = small_config();
+  c.latch_device_error = false;
+  Supervisor s;
+  bring_up(&s, c);
+  const std::uint16_t k = threshold(c, C::kJointTimeout);
+  for (int t = 0; t < k; ++t) s.step(with(C::kJointTimeout));
+  REQUIRE(s.state() == S::kFault);
+  CHECK_FALSE(s.fault_persists(0));  // 0: never exit
+  CHECK_FALSE(s.fault_persists(5));
+  for (int t = 0; t < 3; ++t) s.step(with(C::kJointTimeout));
+  CHECK(s.fault_ticks() == 4);
+  CHECK_FALSE(s.fault_persists(5));
+  s.step(with(C::kJointTimeout));
+  CHECK(s.fault_persists(5));  // 5 ticks in fault, the cause present
+  // The cause clears: the clear dwell runs, the exit is no longer due however long it takes.
+  for (int t = 1; t < c.fault_clear_ticks; ++t) {
+    s.step(up());
+    CHECK(s.state() == S::kFault);
+    CHECK(s.fault_ticks() > 5);
+    CHECK_FALSE(s.fault_persists(5));
+  }
+  CHECK(s.step(up()) == S::kRun);
+  CHECK_FALSE(s.fault_persists(1));
+  // A latched device error never clears: it persists.
+  Supervisor latched;
+  bring_up(&latched, small_config());
+  CHECK(latched.step(with(C::kDeviceError)) == S::kFault);
+  for (int t = 0; t < 10; ++t) latched.step(up());
+  CHECK(latched.latched());
+  CHECK(latched.fault_persists(5));
+}
+
 TEST_CASE("supervisor: what the fault does, per cause and config") {
   SupervisorConfig c = small_config();
   c.latch_device_error = false;

@@ -260,6 +260,13 @@ class Supervisor {
   std::uint32_t fault_ticks() const { return state_ == SupervisorState::kFault ? fault_ticks_ : 0; }
   // Consecutive clear ticks counted towards resuming (0 in startup, homing and run).
   std::uint32_t clear_ticks() const { return clear_run_; }
+  // The firmwares' --fault-exit-s rule: in fault for at least exit_ticks (> 0) with its
+  // cause still present. A cause that is clearing counts down to the resume instead, so a
+  // servo that answers again after a 1 s silence does not end the firmware while its clear
+  // dwell runs (docs/faults.md, finding 5); a latched error never clears.
+  bool fault_persists(std::uint32_t exit_ticks) const {
+    return exit_ticks > 0 && fault_ticks() >= exit_ticks && clear_run_ == 0;
+  }
   const SupervisorConfig& config() const { return config_; }
   const SupervisorCounters& counters() const { return counters_; }
 
