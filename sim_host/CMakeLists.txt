@@ -33,6 +33,9 @@ add_library(dc_sim STATIC
   run/progress.cpp
   demos/demo_file.cpp
   run/eval.cpp
+  run/baseline_source.cpp  # the baselines of SPEC section 3 (rtc, bid, adaptive; docs/baselines.md)
+  run/baseline_eval.cpp
+  policy/flow_vjp.cpp
   run/demo.cpp
   train/export.cpp  # torch-free: model files are read by eval too
   quant/quantize.cpp

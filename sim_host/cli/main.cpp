@@ -258,12 +258,13 @@ int main(int argc, char** argv) {
   });
 
   // eval
-  CLI::App* ev = app.add_subcommand("eval", "Run a task through the firmware tick with DREAM-Chunk, Random Switch or naive open loop");
+  CLI::App* ev = app.add_subcommand("eval", "Run a task through the firmware tick with DREAM-Chunk, Random Switch, naive open loop "
+                                            "or a baseline (RTC, BID, adaptive chunking; docs/baselines.md)");
   EvalConfig ec;
   std::string ev_task, ev_method = "dreamchunk", ev_wm = "lewm", ev_models = DC_SHIPPED_MODELS_DIR;
   bool ev_json = false;
   ev->add_option("--task", ev_task, "Task name (see `dreamchunk tasks`)")->required();
-  ev->add_option("--method", ev_method, "naive | dreamchunk | random-switch")->capture_default_str();
+  ev->add_option("--method", ev_method, "naive | dreamchunk | random-switch | rtc | bid | bid-full | adaptive")->capture_default_str();
   ev->add_option("--n", ec.candidates, "Candidates N (naive: 1)")->capture_default_str()->check(CLI::Range(1, 32));
   ev->add_option("--horizon", ec.horizon, "Execution horizon s (default: the task's)");
   ev->add_option("--delay", ec.delay, "Inference delay d, ticks")->capture_default_str()->check(CLI::NonNegativeNumber);
@@ -274,6 +275,8 @@ int main(int argc, char** argv) {
   ev->add_option("--models", ev_models, "Folder of the shipped models")->capture_default_str();
   ev->add_option("--policy-file", ec.policy_file, "Policy model file (default MODELS/TASK/policy.dcm)");
   ev->add_option("--wm-file", ec.wm_file, "World model file (default MODELS/TASK/WM.dcm)");
+  ev->add_option("--weak-policy-file", ec.weak_policy_file,
+                 "bid-full's weak policy, an early checkpoint of the policy's run (default MODELS/TASK/policy_early.dcm)");
   ev->add_option("--episodes", ec.episodes, "Episodes")->capture_default_str()->check(CLI::PositiveNumber);
   ev->add_option("--seed", ec.seed, "Seed; same seed, same result")->capture_default_str();
   ev->add_option("--jobs", ec.jobs, "Worker threads (results do not depend on it)")->capture_default_str()->check(CLI::PositiveNumber);
@@ -284,9 +287,11 @@ int main(int argc, char** argv) {
                "limits; core/include/dreamchunk/safety_filter.hpp)");
   ev->callback([&]() {
     if (!known_task(ev_task)) throw CLI::ValidationError("--task", "unknown task " + ev_task);
-    if (!parse_eval_method(ev_method, &ec.method)) throw CLI::ValidationError("--method", "naive | dreamchunk | random-switch");
+    if (!parse_eval_method(ev_method, &ec.method))
+      throw CLI::ValidationError("--method", "naive | dreamchunk | random-switch | rtc | bid | bid-full | adaptive");
     if (ev_wm != "rssm" && ev_wm != "lewm" && ev_wm != "ebjepa") throw CLI::ValidationError("--wm", "rssm | lewm | ebjepa");
     if (ec.policy_file.empty()) ec.policy_file = ev_models + "/" + ev_task + "/policy.dcm";
+    if (ec.weak_policy_file.empty()) ec.weak_policy_file = ev_models + "/" + ev_task + "/policy_early.dcm";
     // The JSON names the world model by the file it ran when --wm-file was given.
     const bool wm_named = ec.wm_file.empty();
     if (ec.wm_file.empty()) ec.wm_file = ev_models + "/" + ev_task + "/" + ev_wm + ".dcm";

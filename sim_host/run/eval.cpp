@@ -19,6 +19,7 @@
 #include "dreamchunk/quant/rssm_int8_model.hpp"
 #include "dreamchunk/rssm_model.hpp"
 #include "policy/flow_policy.hpp"
+#include "run/baseline_eval.hpp"
 #include "run/cycle_source.hpp"
 #include "run/progress.hpp"
 #include "train/export.hpp"
@@ -130,6 +131,10 @@ const char* eval_method_name(EvalMethod m) {
     case EvalMethod::kNaive: return "naive";
     case EvalMethod::kDreamChunk: return "dreamchunk";
     case EvalMethod::kRandomSwitch: return "random-switch";
+    case EvalMethod::kRtc: return "rtc";
+    case EvalMethod::kBid: return "bid";
+    case EvalMethod::kBidFull: return "bid-full";
+    case EvalMethod::kAdaptive: return "adaptive";
   }
   return "?";
 }
@@ -138,6 +143,10 @@ bool parse_eval_method(const std::string& s, EvalMethod* out) {
   if (s == "naive") *out = EvalMethod::kNaive;
   else if (s == "dreamchunk") *out = EvalMethod::kDreamChunk;
   else if (s == "random-switch") *out = EvalMethod::kRandomSwitch;
+  else if (s == "rtc") *out = EvalMethod::kRtc;
+  else if (s == "bid") *out = EvalMethod::kBid;
+  else if (s == "bid-full") *out = EvalMethod::kBidFull;
+  else if (s == "adaptive") *out = EvalMethod::kAdaptive;
   else return false;
   return true;
 }
@@ -149,6 +158,9 @@ bool run_eval(const std::string& task_name, const EvalConfig& cfg, EvalResult* r
     return false;
   }
   const TaskSpec spec = probe->spec();
+  // The baselines (and naive with d >= s) run the chunk queue, without a world model.
+  if (runs_as_baseline(cfg, cfg.horizon > 0 ? cfg.horizon : spec.execution_horizon))
+    return run_baseline_eval(task_name, cfg, result, error);
   train::LoadedModel wm, pol;
   if (!train::load_model_file(cfg.wm_file, &wm, error) || !train::load_model_file(cfg.policy_file, &pol, error)) return false;
   if (pol.view.kind != ModelKind::kFlowPolicy) {

@@ -4,6 +4,8 @@
 //   naive          N = 1: the chunk executed open loop, asynchronously (d ticks late);
 //   random-switch  N candidates, a uniformly random one each tick (no world model);
 //   dreamchunk     N candidates, the one whose dream is nearest to the encoded observation.
+// And the baselines of SPEC section 3 (run/baseline_eval.hpp, docs/baselines.md): rtc, bid,
+// bid-full, adaptive; naive with d >= s runs there too (the cycle requires d < s).
 // The policy is sampled at phase 0 of every cycle on that tick's observation and its
 // chunks are handed to the cycle d ticks later (the policy server's latency).
 #pragma once
@@ -18,7 +20,7 @@
 namespace dc {
 namespace sim {
 
-enum class EvalMethod { kNaive, kDreamChunk, kRandomSwitch };
+enum class EvalMethod { kNaive, kDreamChunk, kRandomSwitch, kRtc, kBid, kBidFull, kAdaptive };
 const char* eval_method_name(EvalMethod m);
 bool parse_eval_method(const std::string& s, EvalMethod* out);
 
@@ -32,6 +34,7 @@ struct EvalConfig {
   std::uint64_t seed = 1;
   int jobs = 2;
   std::string policy_file;  // kind 3
+  std::string weak_policy_file;  // kind 3, bid-full's weak policy (an early checkpoint of the same run)
   std::string wm_file;      // kind 1 (JEPA: LeWM / EB-JEPA), 2 (RSSM), 4 (int8 JEPA) or 5 (int8 RSSM)
   bool int8 = false;        // the world model must be an integer one, kind 4 or 5 (dreamchunk quantize)
   bool progress = true;

@@ -222,7 +222,93 @@ bool train_policy(const sim::DemoSet& demos, const PolicyTrainConfig& cfg, const
     torch::NoGradGuard ng;
     for (const torch::Tensor& p : params) ema.push_back(p.detach().clone());
   }
+  if (cfg.early_steps > 0 && (cfg.early_out.empty() || cfg.early_steps > cfg.steps)) {
+    *error = "--early-steps needs --early-out and at most --steps steps";
+    return false;
+  }
+  if (cfg.early_only && cfg.early_steps <= 0) {
+    *error = "--early-only needs --early-steps and --early-out";
+    return false;
+  }
   const int warmup = std::min(500, cfg.steps / 10);
+  // The file's metadata: the run's config; `steps` the optimiser steps the weights have seen.
+  auto meta = [&](int steps_done, const nlohmann::json& result) {
+    nlohmann::json m;
+    m["model"] = "flow_policy";
+    m["task"] = demos.task;
+    m["demos"] = {{"episodes", demos.episodes.size()}, {"used", episodes.size()}, {"sigma_exposure", demos.sigma_exposure},
+                  {"backlash_deg", demos.backlash_deg}, {"seed", demos.seed}};
+    m["config"] = {{"chunk", chunk}, {"hidden", cfg.hidden}, {"time_features", tf}, {"steps", steps_done},
+                   {"batch", cfg.batch}, {"lr", cfg.lr}, {"lr_schedule", cfg.cosine ? "warmup+cosine" : "constant"}, {"relative_dims", relative}, {"ema", cfg.ema}, {"weight_decay", cfg.weight_decay}, {"seed", cfg.seed},
+                   {"euler_steps", 5}, {"successful_only", cfg.successful_only}, {"val_fraction", cfg.val_fraction}};
+    if (steps_done != cfg.steps) m["config"]["early_checkpoint_of_steps"] = cfg.steps;
+    m["result"] = result;
+    return m;
+  };
+  // Writes the network's present weights as a kind-3 file and checks that the core's kernels
+  // run it as libtorch does.
+  auto write_policy = [&](const std::string& path, const nlohmann::json& file_meta, double* max_diff_out, std::string* err) {
+    ModelDims dims;
+    dims[kDimObs] = static_cast<std::uint32_t>(O);
+    dims[kDimAction] = static_cast<std::uint32_t>(A);
+    dims[kDimHidden] = static_cast<std::uint32_t>(cfg.hidden);
+    dims[kDimChunk] = static_cast<std::uint32_t>(chunk);
+    dims[kDimTimeFeatures] = static_cast<std::uint32_t>(tf);
+    dims[kDimRelative] = static_cast<std::uint32_t>(relative);
+    std::map<TensorId, torch::Tensor> t = {
+        {TensorId::kPolW0, net->l0->weight}, {TensorId::kPolB0, net->l0->bias}, {TensorId::kPolNorm0, net->n0->scale},
+        {TensorId::kPolW1, net->l1->weight}, {TensorId::kPolB1, net->l1->bias}, {TensorId::kPolNorm1, net->n1->scale},
+        {TensorId::kPolW2, net->l2->weight}, {TensorId::kPolB2, net->l2->bias}, {TensorId::kPolNorm2, net->n2->scale},
+        {TensorId::kPolW3, net->l3->weight}, {TensorId::kPolB3, net->l3->bias},
+    };
+    const std::map<TensorId, const std::vector<float>*> s = {
+        {TensorId::kPolObsMean, &om}, {TensorId::kPolObsStd, &os}, {TensorId::kPolActMean, &am}, {TensorId::kPolActStd, &as}};
+    FillFn fill = [&](const TensorSpec& spec, float* dst) {
+      auto it = t.find(spec.id);
+      if (it != t.end()) {
+        copy_tensor(it->second, dst);
+        return;
+      }
+      const std::vector<float>& v = *s.at(spec.id);
+      std::copy(v.begin(), v.end(), dst);
+    };
+    if (!export_model_file(path, ModelKind::kFlowPolicy, dims, kRmsEps, 1e-5f, fill, file_meta.dump(), err)) return false;
+
+    // Training and runtime agree: the exported file, run by the core's kernels, gives the
+    // velocity libtorch gives, on validation rows at a few flow times.
+    LoadedModel loaded;
+    if (!load_model_file(path, &loaded, err)) return false;
+    policy::FlowPolicy pol;
+    const Error be = pol.bind(loaded.view);
+    if (be != Error::kOk) {
+      *err = std::string("exported policy does not bind: ") + error_name(be);
+      return false;
+    }
+    const int64_t rows = std::min<int64_t>(8, n_val_rows);
+    const torch::Tensor o = val.obs.slice(0, 0, rows), x = val.chunks.slice(0, 0, rows);
+    double max_diff = 0.0, max_v = 0.0;
+    for (const float tau : {0.0f, 0.4f, 0.8f}) {
+      torch::NoGradGuard ng;
+      const torch::Tensor tt = torch::full({rows}, tau);
+      const torch::Tensor v = net->forward(torch::cat({o, x, time_features(tt, tf)}, 1)).contiguous();
+      std::vector<float> vc(static_cast<std::size_t>(rows * chunk * A));
+      const torch::Tensor oc = o.contiguous(), xc = x.contiguous();
+      for (int64_t r = 0; r < rows; ++r)
+        pol.velocity(oc.data_ptr<float>() + r * O, xc.data_ptr<float>() + r * chunk * A, tau, 1,
+                     vc.data() + static_cast<std::size_t>(r * chunk * A));
+      const float* vt = v.data_ptr<float>();
+      for (std::size_t i = 0; i < vc.size(); ++i) {
+        max_diff = std::max(max_diff, static_cast<double>(std::fabs(vc[i] - vt[i])));
+        max_v = std::max(max_v, static_cast<double>(std::fabs(vt[i])));
+      }
+    }
+    *max_diff_out = max_diff;
+    if (!(max_diff <= 1e-4 * std::max(1.0, max_v))) {
+      *err = "exported policy disagrees with the trained one (max |dv| " + std::to_string(max_diff) + ")";
+      return false;
+    }
+    return true;
+  };
   for (int step = 1; step <= cfg.steps; ++step) {
     if (cfg.cosine) {
       // Linear warm-up, then cosine decay to 0 at the last step.
@@ -259,6 +345,35 @@ bool train_policy(const sim::DemoSet& demos, const PolicyTrainConfig& cfg, const
       running = 0.0;
       running_n = 0;
     }
+    if (step == cfg.early_steps) {
+      // The weights that would be exported if the run stopped here; the validation estimate
+      // draws from libtorch's generator, whose state is restored so the run continues
+      // exactly as without the checkpoint.
+      torch::NoGradGuard ng;
+      std::vector<torch::Tensor> live;
+      if (cfg.ema > 0.0)
+        for (std::size_t i = 0; i < params.size(); ++i) {
+          live.push_back(params[i].detach().clone());
+          params[i].copy_(ema[i]);
+        }
+      at::Generator torch_gen = at::detail::getDefaultCPUGenerator();
+      const at::Tensor state = torch_gen.get_state();
+      double vl = 0.0;
+      for (int r = 0; r < 5; ++r) vl += fm_loss(net, val, val_idx, tf).item<double>() / 5.0;
+      torch_gen.set_state(state);
+      report->early_val_loss = vl;
+      report->early_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      double diff = 0.0;
+      const nlohmann::json result = {{"val_loss", vl}, {"train_samples", n_train}, {"val_samples", n_val_rows}};
+      if (!write_policy(cfg.early_out, meta(step, result), &diff, error)) return false;
+      for (std::size_t i = 0; i < live.size(); ++i) params[i].copy_(live[i]);
+      if (cfg.early_only) {
+        report->export_max_abs_diff = diff;
+        report->seconds = report->early_seconds;
+        report->val_loss = vl;
+        return true;
+      }
+    }
   }
   report->first_loss = curve.head_mean(0, 3);
   report->last_loss = curve.tail_mean(0, 3);
@@ -278,75 +393,11 @@ bool train_policy(const sim::DemoSet& demos, const PolicyTrainConfig& cfg, const
 
   if (!csv.empty() && !curve.write(csv, png, "flow-matching policy: " + demos.task, error)) return false;
 
-  ModelDims dims;
-  dims[kDimObs] = static_cast<std::uint32_t>(O);
-  dims[kDimAction] = static_cast<std::uint32_t>(A);
-  dims[kDimHidden] = static_cast<std::uint32_t>(cfg.hidden);
-  dims[kDimChunk] = static_cast<std::uint32_t>(chunk);
-  dims[kDimTimeFeatures] = static_cast<std::uint32_t>(tf);
-  dims[kDimRelative] = static_cast<std::uint32_t>(relative);
-  std::map<TensorId, torch::Tensor> t = {
-      {TensorId::kPolW0, net->l0->weight}, {TensorId::kPolB0, net->l0->bias}, {TensorId::kPolNorm0, net->n0->scale},
-      {TensorId::kPolW1, net->l1->weight}, {TensorId::kPolB1, net->l1->bias}, {TensorId::kPolNorm1, net->n1->scale},
-      {TensorId::kPolW2, net->l2->weight}, {TensorId::kPolB2, net->l2->bias}, {TensorId::kPolNorm2, net->n2->scale},
-      {TensorId::kPolW3, net->l3->weight}, {TensorId::kPolB3, net->l3->bias},
-  };
-  const std::map<TensorId, const std::vector<float>*> s = {
-      {TensorId::kPolObsMean, &om}, {TensorId::kPolObsStd, &os}, {TensorId::kPolActMean, &am}, {TensorId::kPolActStd, &as}};
-  FillFn fill = [&](const TensorSpec& spec, float* dst) {
-    auto it = t.find(spec.id);
-    if (it != t.end()) {
-      copy_tensor(it->second, dst);
-      return;
-    }
-    const std::vector<float>& v = *s.at(spec.id);
-    std::copy(v.begin(), v.end(), dst);
-  };
-  nlohmann::json meta;
-  meta["model"] = "flow_policy";
-  meta["task"] = demos.task;
-  meta["demos"] = {{"episodes", demos.episodes.size()}, {"used", episodes.size()}, {"sigma_exposure", demos.sigma_exposure},
-                   {"backlash_deg", demos.backlash_deg}, {"seed", demos.seed}};
-  meta["config"] = {{"chunk", chunk}, {"hidden", cfg.hidden}, {"time_features", tf}, {"steps", cfg.steps},
-                    {"batch", cfg.batch}, {"lr", cfg.lr}, {"lr_schedule", cfg.cosine ? "warmup+cosine" : "constant"}, {"relative_dims", relative}, {"ema", cfg.ema}, {"weight_decay", cfg.weight_decay}, {"seed", cfg.seed},
-                    {"euler_steps", 5}, {"successful_only", cfg.successful_only}, {"val_fraction", cfg.val_fraction}};
-  meta["result"] = {{"train_loss", report->last_loss}, {"val_loss", report->val_loss}, {"train_samples", n_train},
-                    {"val_samples", n_val_rows}};
-  if (!export_model_file(out_path, ModelKind::kFlowPolicy, dims, kRmsEps, 1e-5f, fill, meta.dump(), error)) return false;
-
-  // Training and runtime agree: the exported file, run by the core's kernels, gives the
-  // velocity libtorch gives, on validation rows at a few flow times.
-  LoadedModel loaded;
-  if (!load_model_file(out_path, &loaded, error)) return false;
-  policy::FlowPolicy pol;
-  const Error be = pol.bind(loaded.view);
-  if (be != Error::kOk) {
-    *error = std::string("exported policy does not bind: ") + error_name(be);
-    return false;
-  }
-  const int64_t rows = std::min<int64_t>(8, n_val_rows);
-  const torch::Tensor o = val.obs.slice(0, 0, rows), x = val.chunks.slice(0, 0, rows);
-  double max_diff = 0.0, max_v = 0.0;
-  for (const float tau : {0.0f, 0.4f, 0.8f}) {
-    torch::NoGradGuard ng;
-    const torch::Tensor tt = torch::full({rows}, tau);
-    const torch::Tensor v = net->forward(torch::cat({o, x, time_features(tt, tf)}, 1)).contiguous();
-    std::vector<float> vc(static_cast<std::size_t>(rows * chunk * A));
-    const torch::Tensor oc = o.contiguous(), xc = x.contiguous();
-    for (int64_t r = 0; r < rows; ++r)
-      pol.velocity(oc.data_ptr<float>() + r * O, xc.data_ptr<float>() + r * chunk * A, tau, 1,
-                   vc.data() + static_cast<std::size_t>(r * chunk * A));
-    const float* vt = v.data_ptr<float>();
-    for (std::size_t i = 0; i < vc.size(); ++i) {
-      max_diff = std::max(max_diff, static_cast<double>(std::fabs(vc[i] - vt[i])));
-      max_v = std::max(max_v, static_cast<double>(std::fabs(vt[i])));
-    }
-  }
+  nlohmann::json result = {{"train_loss", report->last_loss}, {"val_loss", report->val_loss}, {"train_samples", n_train},
+                            {"val_samples", n_val_rows}};
+  double max_diff = 0.0;
+  if (!write_policy(out_path, meta(cfg.steps, result), &max_diff, error)) return false;
   report->export_max_abs_diff = max_diff;
-  if (!(max_diff <= 1e-4 * std::max(1.0, max_v))) {
-    *error = "exported policy disagrees with the trained one (max |dv| " + std::to_string(max_diff) + ")";
-    return false;
-  }
   return true;
 }
 
@@ -371,6 +422,12 @@ void add_train_policy_command(CLI::App* train) {
   c->add_option("--chunk", cfg->chunk, "Chunk length H (0: the task's)")->capture_default_str();
   c->add_option("--seed", cfg->seed, "Seed")->capture_default_str();
   c->add_option("--threads", cfg->threads, "libtorch threads")->capture_default_str();
+  c->add_option("--early-steps", cfg->early_steps,
+                 "Also write the weights after this many steps (an early checkpoint: BID's weak policy) to --early-out")
+      ->check(CLI::NonNegativeNumber);
+  c->add_option("--early-out", cfg->early_out, "Model file of the early checkpoint (kind 3)");
+  c->add_flag("--early-only", cfg->early_only,
+              "Stop after writing the early checkpoint (same file as a full run with the same options writes)");
   c->add_option("--csv", *csv, "Loss curve CSV (default: OUT.loss.csv)");
   c->add_option("--png", *png, "Loss curve PNG (default: OUT.loss.png)");
   c->callback([=]() {
@@ -387,6 +444,10 @@ void add_train_policy_command(CLI::App* train) {
       std::fprintf(stderr, "dreamchunk train policy: %s\n", error.c_str());
       throw CLI::RuntimeError(1);
     }
+    if (cfg->early_steps > 0)
+      std::printf("%s: early checkpoint after %d steps (%.1f s), val %.4f; wrote %s\n", d.task.c_str(), cfg->early_steps,
+                  r.early_seconds, r.early_val_loss, cfg->early_out.c_str());
+    if (cfg->early_only) return;
     std::printf("%s: flow policy trained in %.1f s, loss %.4f -> %.4f (val %.4f), %d train / %d val samples; "
                 "core kernels vs libtorch max |dv| %.2g; wrote %s, %s, %s\n",
                 d.task.c_str(), r.seconds, r.first_loss, r.last_loss, r.val_loss, r.train_samples, r.val_samples,

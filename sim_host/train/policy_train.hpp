@@ -31,6 +31,13 @@ struct PolicyTrainConfig {
   int threads = 1;  // more fight each other on a loaded 2-core machine (7x slower measured)
   int log_every = 50;
   bool progress = true;
+  // An early checkpoint, written as a second model file (BID's weak policy, SPEC section 3):
+  // after early_steps optimiser steps, the weights that would be exported then (the moving
+  // average when ema > 0), to early_out. early_only: stop there, write nothing else (the
+  // same weak file a full run writes, when the run's schedule is the same up to that step).
+  int early_steps = 0;
+  std::string early_out;
+  bool early_only = false;
 };
 
 struct PolicyTrainReport {
@@ -41,6 +48,8 @@ struct PolicyTrainReport {
   int val_samples = 0;
   double seconds = 0.0;
   double export_max_abs_diff = 0.0;  // core kernels vs libtorch on held-out rows
+  double early_val_loss = 0.0;       // the early checkpoint's validation loss (when written)
+  double early_seconds = 0.0;        // time from the start to the early checkpoint
 };
 
 // Trains and writes `out_path`; curves to csv/png when not empty.
