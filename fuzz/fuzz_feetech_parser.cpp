@@ -22,6 +22,7 @@
 #include "dreamchunk/hal/feetech/feetech_bus.hpp"
 #include "dreamchunk/hal/feetech/protocol.hpp"
 #include "dreamchunk/hal/uart.hpp"
+#include "fuzz_clock.hpp"
 #include "fuzz_util.hpp"
 
 using namespace dc::hal;

@@ -25,6 +25,7 @@
 #include "dreamchunk/hal/can/slcan.hpp"
 #include "dreamchunk/hal/clock.hpp"
 #include "dreamchunk/hal/uart.hpp"
+#include "fuzz_clock.hpp"
 #include "fuzz_util.hpp"
 
 using namespace dc::hal;

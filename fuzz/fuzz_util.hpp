@@ -4,7 +4,6 @@
 //                     records the input as a crash (logic bugs, not only memory errors).
 //   FuzzInput         takes parameters from the front of the fuzzer's bytes (a byte, a
 //                     little-endian integer, a bounded length); what is left is the data.
-//   FakeClock         a hal::Clock the target advances by hand (bus and adapter timeouts).
 #pragma once
 
 #include <cstddef>
@@ -12,8 +11,6 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
-
-#include "dreamchunk/hal/clock.hpp"
 
 #define FUZZ_CHECK(cond)                                                                     \
   do {                                                                                       \
@@ -63,15 +60,6 @@ class FuzzInput {
  private:
   const std::uint8_t* p_;
   std::size_t n_;
-};
-
-class FakeClock final : public hal::Clock {
- public:
-  std::uint64_t now_us() const override { return now_; }
-  void advance(std::uint64_t us) { now_ += us; }
-
- private:
-  std::uint64_t now_ = 1000;
 };
 
 // Bit-exact float comparison (NaN payloads included).
