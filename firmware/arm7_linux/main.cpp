@@ -253,20 +253,6 @@ struct FaultStatusBoard {
   Status command(const float* a) { return board.command(a); }
 };
 
-void print_supervisor_counters(const dc::firmware::Supervisor& sup) {
-  namespace fw = dc::firmware;
-  const fw::SupervisorCounters& c = sup.counters();
-  std::printf(" supervisor_state=%s supervisor_cause=%s supervisor_transitions=%u supervisor_safe_holds=%u "
-              "supervisor_faults=%u supervisor_recoveries=%u supervisor_recovery_ticks_last=%u "
-              "supervisor_recovery_ticks_max=%u",
-              fw::supervisor_state_name(sup.state()), fw::fault_cause_name(sup.cause()), c.transitions, c.safe_holds,
-              c.faults, c.recoveries, c.last_recovery_ticks, c.max_recovery_ticks);
-  for (int i = 0; i < fw::kSupervisorStateCount; ++i)
-    std::printf(" supervisor_ticks_%s=%u", fw::supervisor_state_name(static_cast<fw::SupervisorState>(i)), c.state_ticks[i]);
-  for (int i = 1; i < fw::kFaultCauseCount; ++i)
-    std::printf(" supervisor_%s=%u", fw::fault_cause_name(static_cast<fw::FaultCause>(i)), c.entries[i]);
-}
-
 void print_arm_counters(const arm7::Arm7CanBoard& board) {
   const arm7::CanBoardCounters& b = board.counters();
   std::printf(" board_faults=%u board_recoveries=%u board_retries=%u board_disables=%u stream_cycles=%u hold_cycles=%u "
@@ -504,7 +490,7 @@ int run(Rig& rig, const dc::ModelView& wm_view) {
               status_polls, arm7::board_fault_name(final_fault),
               lfw::percentile(g_tick_us, ticks_run, 0.5), lfw::percentile(g_tick_us, ticks_run, 0.99));
   lfw::print_policy_counters(g_channel.counters(), g_channel.requests_served());
-  print_supervisor_counters(supervisor);
+  lfw::print_supervisor_counters(supervisor);
   std::printf(" gated_actions=%u", lc.gated_actions);
   if (!o.lockstep) lfw::print_jitter(g_timer, stdout);  // per motor-rate cycle
   g_sources.print_counters();

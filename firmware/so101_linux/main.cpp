@@ -362,23 +362,10 @@ struct JointStatusBoard {
   Status command(const float* q) { return board.command(q); }
 };
 
-void print_supervisor_counters(const dc::firmware::Supervisor& sup) {
-  namespace fw = dc::firmware;
-  const fw::SupervisorCounters& c = sup.counters();
-  std::printf(" supervisor_state=%s supervisor_cause=%s supervisor_transitions=%u supervisor_safe_holds=%u "
-              "supervisor_faults=%u supervisor_recoveries=%u supervisor_recovery_ticks_last=%u "
-              "supervisor_recovery_ticks_max=%u",
-              fw::supervisor_state_name(sup.state()), fw::fault_cause_name(sup.cause()), c.transitions, c.safe_holds,
-              c.faults, c.recoveries, c.last_recovery_ticks, c.max_recovery_ticks);
-  for (int i = 0; i < fw::kSupervisorStateCount; ++i)
-    std::printf(" supervisor_ticks_%s=%u", fw::supervisor_state_name(static_cast<fw::SupervisorState>(i)), c.state_ticks[i]);
-  for (int i = 1; i < fw::kFaultCauseCount; ++i)
-    std::printf(" supervisor_%s=%u", fw::fault_cause_name(static_cast<fw::FaultCause>(i)), c.entries[i]);
-}
-
 using Sensor = dc::firmware::linux_fw::Sensor;
 using dc::firmware::linux_fw::all_episodes_done;
 using dc::firmware::linux_fw::print_policy_counters;
+using dc::firmware::linux_fw::print_supervisor_counters;
 
 // Everything the run needs besides the world model, set up once in main().
 struct Rig {

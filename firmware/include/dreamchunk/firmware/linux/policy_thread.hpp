@@ -23,6 +23,7 @@
 #include "dreamchunk/execution_cycle.hpp"
 #include "dreamchunk/firmware/control_loop.hpp"
 #include "dreamchunk/firmware/policy_service.hpp"
+#include "dreamchunk/firmware/supervisor.hpp"
 #include "dreamchunk/hal/clock.hpp"
 #include "dreamchunk/hal/posix/udp_object_sensor.hpp"
 #include "dreamchunk/rng.hpp"
@@ -161,6 +162,20 @@ inline void print_policy_counters(const PolicyCounters& pc, std::uint32_t served
   for (int s = 1; s < kPolicyStatusCount; ++s)
     if (pc.failed[s] > 0)
       std::printf(" policy_%s=%u", hal::policy_status_name(static_cast<hal::PolicyStatus>(s)), pc.failed[s]);
+}
+
+// The supervisor's counters as the firmwares' summary line gives them (docs/supervisor.md).
+inline void print_supervisor_counters(const Supervisor& sup) {
+  const SupervisorCounters& c = sup.counters();
+  std::printf(" supervisor_state=%s supervisor_cause=%s supervisor_transitions=%u supervisor_safe_holds=%u "
+              "supervisor_faults=%u supervisor_recoveries=%u supervisor_recovery_ticks_last=%u "
+              "supervisor_recovery_ticks_max=%u",
+              supervisor_state_name(sup.state()), fault_cause_name(sup.cause()), c.transitions, c.safe_holds,
+              c.faults, c.recoveries, c.last_recovery_ticks, c.max_recovery_ticks);
+  for (int i = 0; i < kSupervisorStateCount; ++i)
+    std::printf(" supervisor_ticks_%s=%u", supervisor_state_name(static_cast<SupervisorState>(i)), c.state_ticks[i]);
+  for (int i = 1; i < kFaultCauseCount; ++i)
+    std::printf(" supervisor_%s=%u", fault_cause_name(static_cast<FaultCause>(i)), c.entries[i]);
 }
 
 inline void sleep_until_us(std::uint64_t t_us) {
